@@ -1,0 +1,106 @@
+"""The ``nlmpc-mj`` command line: thin entry points over the Python API."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from nlmpc_mj.errors import ConfigError, NlmpcMjError, OutputError
+from nlmpc_mj.experiments import DEFAULT_EXPERIMENT, list_experiments, resolve_experiment
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; return the exit status (2 for bad input)."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ConfigError, OutputError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except NlmpcMjError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="nlmpc-mj", description="NLMPC of a two-wheel mobile robot: run, list and reproduce experiments."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="run one experiment")
+    run.add_argument(
+        "config",
+        nargs="?",
+        default=DEFAULT_EXPERIMENT,
+        help=f"a TOML file or an experiment name from 'nlmpc-mj list' (default: {DEFAULT_EXPERIMENT})",
+    )
+    run.add_argument("--out", type=Path, help="output directory (default: runs/<experiment-name>/)")
+    run.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config key with a TOML literal, e.g. --set controller.weight_growth=1.0",
+    )
+    run.add_argument("--no-figure", action="store_true", help="skip figure.png")
+    run.set_defaults(func=_run)
+
+    lst = sub.add_parser("list", help="list the shipped experiments")
+    lst.set_defaults(func=_list)
+
+    rep = sub.add_parser("reproduce", help="run every paper experiment and write reproduction.md")
+    rep.add_argument("--out", type=Path, default=Path("runs/reproduce"), help="output directory")
+    rep.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    rep.set_defaults(func=_reproduce)
+    return parser
+
+
+def _run(args: argparse.Namespace) -> int:
+    from nlmpc_mj.config_load import load_config
+    from nlmpc_mj.loop import run_experiment
+    from nlmpc_mj.outputs import prepare_output_dir, write_outputs
+
+    cfg = load_config(resolve_experiment(args.config), args.overrides)
+    out = prepare_output_dir(args.out if args.out is not None else Path("runs") / cfg.name)
+    result = run_experiment(cfg)
+    write_outputs(result, out, figure=not args.no_figure)
+    m = result.metrics
+    print(
+        f"{cfg.name}: {m['status']}, integrated error {m['integrated_error']:.4f}, final position error "
+        f"{m['final_position_error']:.2e} m, heading error {m['final_heading_error']:.2e} rad, "
+        f"solver failures {m['solver_failures']}, real-time factor {m['real_time_factor']:.1f}"
+    )
+    print(f"wrote {out}/")
+    return 0 if m["status"] == "completed" else 1
+
+
+def _list(args: argparse.Namespace) -> int:
+    import tomllib
+
+    for name, path in list_experiments().items():
+        description = tomllib.loads(path.read_text(encoding="utf-8")).get("description", "")
+        print(f"{name:45s} {description}")
+    return 0
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    from nlmpc_mj.outputs import prepare_output_dir
+    from nlmpc_mj.reproduce import reproduce
+
+    out = prepare_output_dir(args.out)
+    claims = reproduce(out, args.overrides)
+    for c in claims:
+        print(f"fig {c.figure:7s} {'reproduced' if c.reproduced else 'DIFFERS   '}  {c.claim}: {c.measured}")
+    print(f"{sum(c.reproduced for c in claims)} of {len(claims)} claims reproduced; wrote {out}/reproduction.md")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,183 @@
+"""Experiment configs: frozen dataclasses, one per component, with their defaults and documentation.
+
+Configs are data (TOML). They are parsed and validated once, in :mod:`nlmpc_mj.config_load`; every
+other module receives these dataclasses and may trust them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+Matrix = tuple[tuple[float, ...], ...]
+"""A square matrix, row-major. TOML accepts a scalar (times identity), a diagonal or full rows."""
+
+ControllerType = Literal["nlmpc", "linearised", "samson", "astolfi"]
+SolverName = Literal["ipopt", "sqp"]
+Transcription = Literal["single_shooting", "multiple_shooting"]
+Discretisation = Literal["exact", "rk4"]
+
+
+def _eye(n: int, value: float) -> Matrix:
+    return tuple(tuple(value if i == j else 0.0 for j in range(n)) for i in range(n))
+
+
+def doc(text: str, **extra: object) -> dict[str, object]:
+    """Field metadata: the documentation string and validation hints used by the loader."""
+    return {"doc": text, **extra}
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """The controller: the paper's NLMPC, the linearised MPC, or one of the feedback laws."""
+
+    type: ControllerType = field(default="nlmpc", metadata=doc("Which controller."))
+    dt: float | None = field(
+        default=None,
+        metadata=doc(
+            "Sample time in [s]. Default: 0.2 for MPC, the plant timestep for feedback laws.",
+            positive=True,
+        ),
+    )
+    prediction_horizon: int = field(default=10, metadata=doc("p, in samples.", minimum=1))
+    control_horizon: int | None = field(default=None, metadata=doc("m <= p, in samples. Default: p.", minimum=1))
+    Q: Matrix = field(default=_eye(3, 1.0), metadata=doc("State error weight (3x3).", matrix=3, psd=True))
+    P: Matrix = field(default=_eye(2, 0.0), metadata=doc("Input weight (2x2).", matrix=2, psd=True))
+    R: Matrix = field(default=_eye(2, 0.1), metadata=doc("Input-change weight (2x2).", matrix=2, psd=True))
+    weight_growth: float = field(
+        default=1.0,
+        metadata=doc("gamma: stage l is weighted gamma^(l-1) Q (2 = exponential).", positive=True),
+    )
+    terminal_weight: Matrix = field(
+        default=_eye(3, 0.0), metadata=doc("Omega, terminal error weight (3x3).", matrix=3, psd=True)
+    )
+    terminal_constraint: bool = field(
+        default=False, metadata=doc("Impose x(k+p|k) = r(k+p) as an equality constraint.")
+    )
+    u_bounds: tuple[float, float] = field(
+        default=(-2.0, 2.0), metadata=doc("Forward speed bounds in [m/s].", interval=True)
+    )
+    w_bounds: tuple[float, float] = field(
+        default=(-3.0, 3.0), metadata=doc("Turn rate bounds in [rad/s].", interval=True)
+    )
+    du_max: tuple[float, float] | None = field(
+        default=None,
+        metadata=doc("Input-rate bounds |du| per sample, [m/s, rad/s]; none if absent.", positive=True),
+    )
+    position_box: tuple[float, float, float, float] | None = field(
+        default=None,
+        metadata=doc("State constraint on the predicted position: [x_min, x_max, y_min, y_max] in [m]."),
+    )
+    solver: SolverName = field(default="ipopt", metadata=doc("NLP solver: IPOPT, or CasADi sqpmethod with qrqp."))
+    transcription: Transcription = field(
+        default="single_shooting",
+        metadata=doc("single_shooting (the paper's sequential) or multiple_shooting (simultaneous)."),
+    )
+    discretisation: Discretisation = field(
+        default="exact", metadata=doc("exact unicycle step for held inputs, or RK4 with substeps.")
+    )
+    rk4_substeps: int = field(default=4, metadata=doc("RK4 substeps per sample.", minimum=1))
+    max_iter: int = field(default=200, metadata=doc("Solver iteration limit per solve.", minimum=1))
+    saturate: bool = field(
+        default=False,
+        metadata=doc("Clip feedback laws to the input bounds (the paper's laws run unbounded)."),
+    )
+    samson_k1: float = field(default=1.0, metadata=doc("Samson gain on x.", positive=True))
+    samson_k2: float = field(default=1.0, metadata=doc("Samson gain on z.", positive=True))
+    astolfi_k: float = field(default=1.0, metadata=doc("Astolfi k.", positive=True))
+    astolfi_p2: float = field(default=25.0, metadata=doc("Astolfi p2."))
+    astolfi_p3: float = field(default=-5.0, metadata=doc("Astolfi p3."))
+
+    @property
+    def is_mpc(self) -> bool:
+        """True for the predictive controllers (sampled at dt, solving an optimisation)."""
+        return self.type in ("nlmpc", "linearised")
+
+    @property
+    def m(self) -> int:
+        """The control horizon with its default resolved."""
+        return self.control_horizon if self.control_horizon is not None else self.prediction_horizon
+
+
+@dataclass(frozen=True)
+class SetpointReference:
+    """A constant pose to stabilise."""
+
+    type: Literal["setpoint"] = "setpoint"
+    pose: tuple[float, float, float] = field(default=(0.0, 0.0, 0.0), metadata=doc("[x, y, theta] in [m, m, rad]."))
+
+
+@dataclass(frozen=True)
+class CircleReference:
+    """The paper's circle (8): constant u_r, w_r from a start pose."""
+
+    type: Literal["circle"] = "circle"
+    radius: float = field(default=0.2, metadata=doc("Radius in [m].", positive=True))
+    period: float = field(default=10.0, metadata=doc("Time of one lap in [s].", positive=True))
+    start: tuple[float, float, float] = field(default=(0.0, 0.2, 0.0), metadata=doc("Pose at t = 0, [m, m, rad]."))
+    direction: Literal["ccw", "cw"] = field(default="ccw", metadata=doc("Sense of rotation."))
+
+
+@dataclass(frozen=True)
+class FigureEightReference:
+    """A lemniscate of Gerono, x = a sin(wt), y = (a/2) sin(2wt), through the start position."""
+
+    type: Literal["figure_eight"] = "figure_eight"
+    size: float = field(default=0.5, metadata=doc("Half-width a in [m].", positive=True))
+    period: float = field(default=20.0, metadata=doc("Time of one figure in [s].", positive=True))
+    centre: tuple[float, float] = field(default=(0.0, 0.0), metadata=doc("Crossing point [m]."))
+
+
+@dataclass(frozen=True)
+class VelocityReference:
+    """Any reference given by u_r(t), w_r(t): expressions in t, integrated from a start pose."""
+
+    type: Literal["velocity"] = "velocity"
+    u_r: str = field(default="0.2", metadata=doc("u_r(t) in [m/s], e.g. '0.2'.", expression=True))
+    w_r: str = field(default="0.5*sin(0.5*t)", metadata=doc("w_r(t) in [rad/s].", expression=True))
+    start: tuple[float, float, float] = field(default=(0.0, 0.0, 0.0), metadata=doc("Pose at t = 0, [m, m, rad]."))
+
+
+ReferenceConfig = SetpointReference | CircleReference | FigureEightReference | VelocityReference
+REFERENCE_TYPES: dict[str, type] = {
+    "setpoint": SetpointReference,
+    "circle": CircleReference,
+    "figure_eight": FigureEightReference,
+    "velocity": VelocityReference,
+}
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """The simulated robot the controller drives."""
+
+    type: Literal["kinematic"] = field(
+        default="kinematic", metadata=doc("kinematic: the exact unicycle with zero-order hold.")
+    )
+    timestep: float = field(default=0.001, metadata=doc("Plant integration step in [s].", positive=True))
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """One closed-loop experiment: plant, controller, reference, initial condition and duration."""
+
+    name: str = field(default="experiment", metadata=doc("Experiment name (default: file stem)."))
+    description: str = field(default="", metadata=doc("One line on what the experiment shows."))
+    duration: float = field(default=10.0, metadata=doc("Simulated time in [s].", positive=True))
+    initial_state: tuple[float, float, float] = field(
+        default=(-0.5, 0.5, 1.0), metadata=doc("[x, y, theta] at t = 0, [m, m, rad].")
+    )
+    initial_input: tuple[float, float] = field(
+        default=(0.1, 0.1), metadata=doc("u(k) before the first sample, [m/s, rad/s].")
+    )
+    seed: int = field(default=0, metadata=doc("Seed of every random draw of the run.", minimum=0))
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    reference: ReferenceConfig = field(default_factory=SetpointReference)
+    plant: PlantConfig = field(default_factory=PlantConfig)
+
+    @property
+    def control_dt(self) -> float:
+        """The controller's sample time in [s], with its default resolved."""
+        if self.controller.dt is not None:
+            return self.controller.dt
+        return 0.2 if self.controller.is_mpc else self.plant.timestep

@@ -1,0 +1,240 @@
+"""Loading and validating experiment configs: the one place where untrusted input is checked.
+
+Every problem raises :class:`~nlmpc_mj.errors.ConfigError` naming the file, the dotted key and
+what would be valid.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from nlmpc_mj.config import (
+    REFERENCE_TYPES,
+    ControllerConfig,
+    ExperimentConfig,
+    PlantConfig,
+)
+from nlmpc_mj.errors import ConfigError
+from nlmpc_mj.expression import ExpressionError, compile_expression
+
+_NESTED = {"controller": ControllerConfig, "plant": PlantConfig}
+
+
+def load_config(path: str | Path, overrides: list[str] | None = None, text: str | None = None) -> ExperimentConfig:
+    """Read a TOML experiment, apply ``--set`` overrides, validate, resolve defaults.
+
+    Args:
+        path: The TOML file (used as the name in errors when ``text`` is given).
+        overrides: ``KEY=VALUE`` strings, dotted keys and TOML literal values.
+        text: The file's contents, if already read (e.g. the embedded default).
+
+    Returns:
+        The validated config with every default resolved.
+    """
+    source = str(path)
+    if text is None:
+        try:
+            text = Path(path).read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ConfigError(source, "", "file not found") from None
+        except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+            raise ConfigError(source, "", f"cannot read: {exc.__class__.__name__}") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(source, "", f"not valid TOML: {exc}") from None
+    raw.setdefault("name", Path(source).stem)
+    for item in overrides or []:
+        apply_override(raw, item)
+    return config_from_dict(raw, source)
+
+
+def apply_override(raw: dict[str, Any], item: str) -> None:
+    """Set a dotted key in a raw config dict from ``KEY=VALUE`` (VALUE is a TOML literal)."""
+    key, sep, literal = item.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ConfigError("--set", item, "expected KEY=VALUE, e.g. controller.dt=0.1")
+    try:
+        value = tomllib.loads(f"v = {literal.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        # A bare word is taken as a string, so that --set controller.solver=sqp works.
+        value = literal.strip()
+    node = raw
+    parts = key.split(".")
+    for part in parts[:-1]:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ConfigError("--set", key, f"'{part}' is not a table")
+        node = child
+    node[parts[-1]] = value
+
+
+def config_from_dict(raw: dict[str, Any], source: str) -> ExperimentConfig:
+    """Build and cross-check an :class:`ExperimentConfig` from a parsed TOML dict."""
+    raw = dict(raw)
+    nested: dict[str, Any] = {}
+    for name, cls in _NESTED.items():
+        nested[name] = _build(cls, _table(raw.pop(name, {}), name, source), name, source)
+    ref_raw = _table(raw.pop("reference", {}), "reference", source)
+    ref_type = ref_raw.get("type", "setpoint")
+    if ref_type not in REFERENCE_TYPES:
+        raise ConfigError(source, "reference.type", f"unknown type {ref_type!r}; valid: {', '.join(REFERENCE_TYPES)}")
+    nested["reference"] = _build(REFERENCE_TYPES[ref_type], ref_raw, "reference", source)
+    top = _build(ExperimentConfig, raw, "", source, skip=set(nested))
+    cfg = dataclasses.replace(top, **nested)
+    return _resolve(cfg, source)
+
+
+def _table(value: Any, key: str, source: str) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise ConfigError(source, key, f"expected a table, got {type(value).__name__}")
+    return value
+
+
+def _build(cls: type, raw: dict[str, Any], prefix: str, source: str, skip: set[str] = frozenset()):
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in skip}
+    hints = typing.get_type_hints(cls)
+    unknown = sorted(set(raw) - set(fields))
+    if unknown:
+        key = f"{prefix}.{unknown[0]}" if prefix else unknown[0]
+        raise ConfigError(source, key, f"unknown key; valid keys: {', '.join(sorted(fields))}")
+    values = {}
+    for name, value in raw.items():
+        key = f"{prefix}.{name}" if prefix else name
+        values[name] = _convert(value, hints[name], fields[name].metadata, key, source)
+    return cls(**values)
+
+
+def _convert(value: Any, hint: Any, meta: Any, key: str, source: str) -> Any:
+    def fail(problem: str) -> typing.NoReturn:
+        raise ConfigError(source, key, problem)
+
+    origin = typing.get_origin(hint)
+    args = typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType) and type(None) in args:
+        inner = next(a for a in args if a is not type(None))
+        return _convert(value, inner, meta, key, source)
+    if "matrix" in meta:
+        return _matrix(value, int(meta["matrix"]), bool(meta.get("psd")), fail)
+    if origin is Literal:
+        if value not in args:
+            fail(f"{value!r} is not valid; valid: {', '.join(map(str, args))}")
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            fail(f"expected true or false, got {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            fail(f"expected an integer, got {value!r}")
+        _check_number(value, meta, fail)
+        return value
+    if hint is float:
+        number = _number(value, fail)
+        _check_number(number, meta, fail)
+        return number
+    if hint is str:
+        if not isinstance(value, str):
+            fail(f"expected a string, got {value!r}")
+        if meta.get("expression"):
+            try:
+                compile_expression(value)
+            except ExpressionError as exc:
+                fail(str(exc))
+        return value
+    if origin is tuple:
+        if not isinstance(value, list) or len(value) != len(args):
+            fail(f"expected a list of {len(args)} numbers, got {value!r}")
+        numbers = tuple(_number(v, fail) for v in value)
+        for number in numbers:
+            _check_number(number, meta, fail)
+        if meta.get("interval") and not numbers[0] < numbers[1]:
+            fail(f"lower bound must be below upper bound, got {list(numbers)}")
+        return numbers
+    raise TypeError(f"no converter for {hint}")  # pragma: no cover - a programming error
+
+
+def _number(value: Any, fail) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        fail(f"expected a number, got {value!r}")
+    number = float(value)
+    if not math.isfinite(number):
+        fail(f"must be finite, got {value!r}")
+    return number
+
+
+def _check_number(value: float, meta: Any, fail) -> None:
+    if meta.get("positive") and not value > 0:
+        fail(f"must be > 0, got {value!r}")
+    if "minimum" in meta and value < meta["minimum"]:
+        fail(f"must be >= {meta['minimum']}, got {value!r}")
+
+
+def _matrix(value: Any, n: int, psd: bool, fail) -> tuple[tuple[float, ...], ...]:
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        rows = np.eye(n) * _number(value, fail)
+    elif isinstance(value, list) and len(value) == n and all(not isinstance(v, list) for v in value):
+        rows = np.diag([_number(v, fail) for v in value])
+    elif isinstance(value, list) and len(value) == n and all(isinstance(r, list) and len(r) == n for r in value):
+        rows = np.array([[_number(v, fail) for v in r] for r in value])
+    else:
+        fail(f"expected a number, a list of {n} (diagonal) or {n} rows of {n}, got {value!r}")
+    if psd:
+        if not np.allclose(rows, rows.T):
+            fail("must be symmetric")
+        if np.linalg.eigvalsh(rows).min() < -1e-12:
+            fail("must be positive semi-definite")
+    return tuple(tuple(float(v) for v in r) for r in rows)
+
+
+def _resolve(cfg: ExperimentConfig, source: str) -> ExperimentConfig:
+    ctrl = cfg.controller
+    if ctrl.dt is None:
+        ctrl = dataclasses.replace(ctrl, dt=0.2 if ctrl.is_mpc else cfg.plant.timestep)
+    if ctrl.control_horizon is None:
+        ctrl = dataclasses.replace(ctrl, control_horizon=ctrl.prediction_horizon)
+    if ctrl.control_horizon > ctrl.prediction_horizon:
+        raise ConfigError(
+            source,
+            "controller.control_horizon",
+            f"must be <= prediction_horizon ({ctrl.prediction_horizon}), got {ctrl.control_horizon}",
+        )
+    ratio = ctrl.dt / cfg.plant.timestep
+    if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+        raise ConfigError(
+            source,
+            "controller.dt",
+            f"must be a whole multiple of plant.timestep ({cfg.plant.timestep}), got {ctrl.dt}",
+        )
+    if ctrl.position_box is not None:
+        x0, x1, y0, y1 = ctrl.position_box
+        if not (x0 < x1 and y0 < y1):
+            raise ConfigError(source, "controller.position_box", "expected [x_min, x_max, y_min, y_max], min < max")
+    for key, bounds in (("controller.u_bounds", ctrl.u_bounds), ("controller.w_bounds", ctrl.w_bounds)):
+        if ctrl.is_mpc and not bounds[0] <= 0.0 <= bounds[1]:
+            raise ConfigError(source, key, f"must contain 0 (stopping is always allowed), got {list(bounds)}")
+    if not ctrl.is_mpc and cfg.reference.type != "setpoint":
+        raise ConfigError(
+            source, "controller.type", f"{ctrl.type} stabilises a setpoint only; use reference.type = 'setpoint'"
+        )
+    if cfg.duration < ctrl.dt:
+        raise ConfigError(source, "duration", f"must be at least one sample ({ctrl.dt} s)")
+    return dataclasses.replace(cfg, controller=ctrl)
+
+
+def config_to_dict(cfg: Any) -> Any:
+    """The resolved config as plain JSON/TOML-able data (lists, not tuples)."""
+    if dataclasses.is_dataclass(cfg):
+        return {f.name: config_to_dict(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)}
+    if isinstance(cfg, tuple):
+        return [config_to_dict(v) for v in cfg]
+    return cfg

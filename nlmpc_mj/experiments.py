@@ -1,0 +1,38 @@
+"""Finding the shipped experiments (TOML files under experiments/) by path or by name."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+DEFAULT_EXPERIMENT = "paper/fig07_exponential"
+"""What ``nlmpc-mj run`` runs with no argument."""
+
+
+def experiments_root() -> Path:
+    """The experiments folder: inside the installed package, or beside it in a source checkout."""
+    packaged = Path(__file__).resolve().parent / "experiments"
+    if packaged.is_dir():
+        return packaged
+    return Path(__file__).resolve().parent.parent / "experiments"
+
+
+def list_experiments() -> dict[str, Path]:
+    """Every shipped experiment, by name (``group/stem``), sorted."""
+    root = experiments_root()
+    found = {str(p.relative_to(root).with_suffix("")): p for p in root.rglob("*.toml")}
+    return dict(sorted(found.items()))
+
+
+def resolve_experiment(name_or_path: str) -> Path:
+    """A config path from a file path, an experiment name (``paper/fig07_exponential``) or a stem.
+
+    Unknown names are returned as paths, so that loading them reports 'file not found'.
+    """
+    path = Path(name_or_path)
+    if path.exists() or path.suffix == ".toml":
+        return path
+    known = list_experiments()
+    if name_or_path in known:
+        return known[name_or_path]
+    by_stem = [p for n, p in known.items() if Path(n).name == name_or_path]
+    return by_stem[0] if len(by_stem) == 1 else path

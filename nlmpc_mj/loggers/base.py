@@ -1,0 +1,56 @@
+"""The logger interface the closed loop calls, and the logger that records nothing."""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from nlmpc_mj.config import ExperimentConfig
+from nlmpc_mj.controllers.base import SolveRecord
+from nlmpc_mj.references import Reference
+
+
+class Logger(Protocol):
+    """Receives a run as it happens."""
+
+    def begin(self, cfg: ExperimentConfig, reference: Reference) -> None:
+        """Called once before the first step."""
+        ...
+
+    def control(
+        self, t: float, pose: np.ndarray, command: np.ndarray, ref: np.ndarray, record: SolveRecord | None
+    ) -> None:
+        """Called at every control sample ``t`` [s] with the command applied from then on."""
+        ...
+
+    def poses(self, times: np.ndarray, poses: np.ndarray) -> None:
+        """Called after each hold interval with the plant-rate true poses."""
+        ...
+
+    def event(self, t: float, level: str, text: str) -> None:
+        """A solver failure, a physics warning, an interruption ("info", "warn", "error")."""
+        ...
+
+    def end(self, metrics: dict[str, object]) -> None:
+        """Called once after the last step, also after a failure or an interruption."""
+        ...
+
+
+class NullLogger:
+    """Records nothing."""
+
+    def begin(self, cfg: ExperimentConfig, reference: Reference) -> None:
+        pass
+
+    def control(self, t, pose, command, ref, record) -> None:
+        pass
+
+    def poses(self, times: np.ndarray, poses: np.ndarray) -> None:
+        pass
+
+    def event(self, t: float, level: str, text: str) -> None:
+        pass
+
+    def end(self, metrics: dict[str, object]) -> None:
+        pass

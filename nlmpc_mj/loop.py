@@ -1,0 +1,88 @@
+"""The closed loop: plant, controller, reference and logger joined, sampled with a zero-order hold."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from nlmpc_mj.config import ExperimentConfig
+from nlmpc_mj.config_load import config_to_dict
+from nlmpc_mj.controllers import Controller, make_controller
+from nlmpc_mj.loggers import Logger, NullLogger
+from nlmpc_mj.metrics import compute_metrics
+from nlmpc_mj.plants import Plant, make_plant
+from nlmpc_mj.references import Reference, make_reference
+from nlmpc_mj.result import ControlTrace, Result
+
+
+def run_experiment(config: ExperimentConfig, logger: Logger | None = None) -> Result:
+    """Run one experiment from its config and return its metrics and trajectories.
+
+    Args:
+        config: A validated config (see :func:`nlmpc_mj.load_config`).
+        logger: Where to send samples as they happen; nothing by default.
+    """
+    horizon = config.controller.prediction_horizon * config.control_dt
+    reference = make_reference(config.reference, config.duration + horizon + 1.0)
+    controller = make_controller(config, reference)
+    plant = make_plant(config)
+    return simulate(config, plant, controller, reference, logger or NullLogger())
+
+
+def simulate(
+    cfg: ExperimentConfig, plant: Plant, controller: Controller, reference: Reference, logger: Logger
+) -> Result:
+    """Drive ``plant`` with ``controller`` for ``cfg.duration`` and collect the result.
+
+    The controller samples every ``cfg.control_dt`` and its input is held in between; the plant
+    reports poses at its own timestep, which the metrics integrate.
+    """
+    h = plant.timestep
+    every = round(cfg.control_dt / h)
+    samples = round(cfg.duration / cfg.control_dt)
+    control = ControlTrace()
+    times, poses = [np.zeros(1)], [plant.pose()[None, :]]
+    status, reason = "completed", None
+    logger.begin(cfg, reference)
+    start = time.perf_counter()
+    try:
+        for k in range(samples):
+            t = k * every * h
+            measured = plant.measure()
+            command, record = controller.compute(t, measured)
+            plant.apply(command)
+            ref = reference.state(t)
+            control.t.append(t)
+            control.pose.append(poses[-1][-1].copy())
+            control.measured.append(measured)
+            control.command.append(np.asarray(command, dtype=float))
+            control.ref.append(ref)
+            control.records.append(record)
+            logger.control(t, poses[-1][-1], command, ref, record)
+            if record is not None and not record.success:
+                logger.event(t, "warn", f"solver failure at t={t:.3f} s: {record.status}")
+            stepped = plant.advance(every)
+            step_times = t + h * np.arange(1, len(stepped) + 1)
+            times.append(step_times)
+            poses.append(stepped)
+            logger.poses(step_times, stepped)
+            if plant.failure is not None:
+                status, reason = "failed", plant.failure
+                logger.event(float(step_times[-1]) if len(step_times) else t, "error", f"plant failed: {reason}")
+                break
+    except KeyboardInterrupt:
+        status, reason = "interrupted", "interrupted by the user"
+        raise
+    finally:
+        wall = time.perf_counter() - start
+        all_times = np.concatenate(times)
+        all_poses = np.concatenate(poses)
+        refs = reference.state(all_times)
+        metrics = compute_metrics(cfg, control, all_times, all_poses, refs, wall)
+        metrics.update(plant.metrics())
+        metrics["status"] = status
+        metrics["failure_reason"] = reason
+        metrics["config"] = config_to_dict(cfg)
+        logger.end(metrics)
+    return Result(cfg, metrics, control, all_times, all_poses, refs)

@@ -1,0 +1,85 @@
+"""Metrics of a run: the paper's integrated error, settling, input use and solver statistics."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nlmpc_mj.config import ExperimentConfig
+from nlmpc_mj.result import ControlTrace
+
+SETTLE_POSITION = 0.01
+"""Position error in [m] below which a run counts as settled."""
+SETTLE_HEADING = 0.02
+"""Heading error in [rad] below which a run counts as settled."""
+
+
+def integrated_error(times: np.ndarray, poses: np.ndarray, refs: np.ndarray) -> float:
+    """(1/T) * integral of |x - r|^2 dt (trapezoid), the paper's measure of convergence."""
+    if len(times) < 2:
+        return float("nan")
+    sq = np.sum((poses - refs) ** 2, axis=1)
+    return float(np.trapezoid(sq, times) / (times[-1] - times[0]))
+
+
+def settling_time(times: np.ndarray, poses: np.ndarray, refs: np.ndarray) -> float | None:
+    """The first time after which position error <= 0.01 m and heading error <= 0.02 rad hold to the end."""
+    pos = np.hypot(*(poses[:, :2] - refs[:, :2]).T)
+    head = np.abs(poses[:, 2] - refs[:, 2])
+    bad = np.flatnonzero((pos > SETTLE_POSITION) | (head > SETTLE_HEADING))
+    if len(bad) == 0:
+        return float(times[0])
+    if bad[-1] == len(times) - 1:
+        return None
+    return float(times[bad[-1] + 1])
+
+
+def tracking_time(times: np.ndarray, poses: np.ndarray, refs: np.ndarray, tolerance: float) -> float | None:
+    """The first time after which the position error stays <= ``tolerance`` [m] to the end."""
+    pos = np.hypot(*(poses[:, :2] - refs[:, :2]).T)
+    bad = np.flatnonzero(pos > tolerance)
+    if len(bad) == 0:
+        return float(times[0])
+    if bad[-1] == len(times) - 1:
+        return None
+    return float(times[bad[-1] + 1])
+
+
+def compute_metrics(
+    cfg: ExperimentConfig,
+    control: ControlTrace,
+    times: np.ndarray,
+    poses: np.ndarray,
+    refs: np.ndarray,
+    wall_time: float,
+) -> dict[str, object]:
+    """All metrics of metrics.json except the config and the plant's own."""
+    ctrl = cfg.controller
+    commands = np.array(control.command).reshape(-1, 2)
+    lo = np.array([ctrl.u_bounds[0], ctrl.w_bounds[0]])
+    hi = np.array([ctrl.u_bounds[1], ctrl.w_bounds[1]])
+    tol = 1e-6 * np.maximum(1.0, np.abs(hi))
+    violations = int(np.sum(np.any((commands < lo - tol) | (commands > hi + tol), axis=1)))
+    solve_ms = control.solve_ms()
+    solved = solve_ms[np.isfinite(solve_ms)]
+    failures = sum(1 for r in control.records if r is not None and not r.success)
+    final, final_ref = poses[-1], refs[-1]
+    simulated = float(times[-1] - times[0])
+    return {
+        "integrated_error": integrated_error(times, poses, refs),
+        "final_state": final.tolist(),
+        "final_position_error": float(np.hypot(*(final[:2] - final_ref[:2]))),
+        "final_heading_error": float(abs(final[2] - final_ref[2])),
+        "settling_time": settling_time(times, poses, refs),
+        "solve_time_ms": {
+            "median": float(np.median(solved)) if len(solved) else None,
+            "p95": float(np.percentile(solved, 95)) if len(solved) else None,
+            "max": float(np.max(solved)) if len(solved) else None,
+        },
+        "solver_failures": failures,
+        "steps": len(control.t),
+        "max_abs_input": np.max(np.abs(commands), axis=0).tolist() if len(commands) else [0.0, 0.0],
+        "input_bound_violations": violations,
+        "simulated_time": simulated,
+        "wall_time": wall_time,
+        "real_time_factor": simulated / wall_time if wall_time > 0 else None,
+    }

@@ -1,0 +1,93 @@
+"""Writing a run's outputs: metrics.json, trajectory.csv and figure.png, each written atomically."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from nlmpc_mj.errors import OutputError
+from nlmpc_mj.result import Result
+
+TRAJECTORY_COLUMNS = ["t", "x", "y", "theta", "u", "w", "x_ref", "y_ref", "theta_ref", "solve_ms", "status"]
+
+
+def prepare_output_dir(path: Path) -> Path:
+    """Check that ``path`` can hold a run's outputs without creating it; raise OutputError if not.
+
+    The directory is created only when the first output is written, so that bad input leaves
+    nothing behind.
+    """
+    path = Path(path)
+    probe = path
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        raise OutputError(f"{probe}: exists and is not a directory")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise OutputError(f"{probe}: not writable")
+    return path
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file and a rename: never half-written."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def metrics_json(metrics: dict[str, object]) -> bytes:
+    """metrics.json's bytes (NaN and infinity written as null)."""
+    return (json.dumps(_clean(metrics), indent=2) + "\n").encode()
+
+
+def trajectory_csv(result: Result) -> bytes:
+    """trajectory.csv's bytes: one row per control step."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(TRAJECTORY_COLUMNS)
+    c = result.control
+    for t, pose, cmd, ref, ms, status in zip(c.t, c.pose, c.command, c.ref, c.solve_ms(), c.status(), strict=False):
+        row = [t, *pose, *cmd, *ref]
+        writer.writerow([repr(float(v)) for v in row] + ["" if np.isnan(ms) else f"{ms:.6f}", status])
+    return buffer.getvalue().encode()
+
+
+def write_outputs(result: Result, out_dir: Path, figure: bool = True) -> list[Path]:
+    """Write metrics.json, trajectory.csv and (optionally) figure.png into ``out_dir``."""
+    out_dir = Path(out_dir)
+    written = []
+    for name, data in (("trajectory.csv", trajectory_csv(result)), ("metrics.json", metrics_json(result.metrics))):
+        write_atomic(out_dir / name, data)
+        written.append(out_dir / name)
+    if figure:
+        from nlmpc_mj.figure import figure_png
+
+        write_atomic(out_dir / "figure.png", figure_png(result))
+        written.append(out_dir / "figure.png")
+    return written
+
+
+def _clean(value: object) -> object:
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    if isinstance(value, float | np.floating):
+        return float(value) if np.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value

@@ -1,0 +1,15 @@
+"""Plants: the simulated robot the controller drives (the exact unicycle; MuJoCo in its own module)."""
+
+from __future__ import annotations
+
+from nlmpc_mj.config import ExperimentConfig
+from nlmpc_mj.plants.base import Plant
+
+__all__ = ["Plant", "make_plant"]
+
+
+def make_plant(cfg: ExperimentConfig) -> Plant:
+    """Build the plant a config names, placed at the initial state."""
+    from nlmpc_mj.plants.kinematic import KinematicPlant
+
+    return KinematicPlant(cfg.plant.timestep, cfg.initial_state)

@@ -1,0 +1,42 @@
+"""The plant interface the closed loop drives."""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+
+class Plant(Protocol):
+    """A robot that holds a commanded (u, w) and advances in steps of ``timestep`` [s].
+
+    Attributes:
+        timestep: Integration step in [s].
+        failure: None while the plant is healthy; otherwise why the run must end (e.g. "tipped").
+    """
+
+    timestep: float
+    failure: str | None
+
+    def apply(self, command: np.ndarray) -> None:
+        """Command [u, w] in [m/s, rad/s], held until the next call (zero-order hold)."""
+        ...
+
+    def advance(self, steps: int) -> np.ndarray:
+        """Advance ``steps`` timesteps; return the true poses after each, shape (k, 3), k <= steps.
+
+        Fewer rows than ``steps`` means the plant failed (see ``failure``).
+        """
+        ...
+
+    def pose(self) -> np.ndarray:
+        """The true pose [x, y, theta] now; theta continuous."""
+        ...
+
+    def measure(self) -> np.ndarray:
+        """The pose the controller sees now (may differ from the true pose)."""
+        ...
+
+    def metrics(self) -> dict[str, object]:
+        """Plant-specific metrics for metrics.json (empty for the ideal plant)."""
+        ...
