@@ -173,6 +173,14 @@ def evaluate_claims(runs: dict[str, Result]) -> list[Claim]:
         f"{mpc:.3f} with |u| <= 2, |w| <= 3 (Samson {sam:.3f}, Astolfi {ast:.3f})",
         mpc < min(sam, ast),
     )
+    wide = f["nlmpc_from_2_-1_1_wide_bounds"].metrics
+    add(
+        "3-4 (ours)",
+        "with input bounds covering Astolfi's peak inputs, NLMPC's integrated error is below both",
+        f"{wide['integrated_error']:.3f} with |u| <= 12, |w| <= 18; peak |u| = {wide['max_abs_input'][0]:.1f}, "
+        f"|w| = {wide['max_abs_input'][1]:.1f}",
+        wide["integrated_error"] < min(sam, ast),
+    )
     return claims
 
 

@@ -1,0 +1,22 @@
+"""Shared fixtures: configs built from the shipped paper experiments."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from nlmpc_mj import load_config
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPER = ROOT / "experiments" / "paper"
+
+
+@pytest.fixture
+def paper_config():
+    """Load a paper experiment by stem, with optional --set overrides."""
+
+    def load(stem: str, *overrides: str):
+        return load_config(PAPER / f"{stem}.toml", list(overrides))
+
+    return load

@@ -1,0 +1,53 @@
+"""The successively linearised MPC: its linearisation, and the failures the paper reports."""
+
+import numpy as np
+import pytest
+
+from nlmpc_mj import run_experiment, unicycle
+from nlmpc_mj.controllers.linearised import controllable, linearisation
+
+
+def test_linearisation_matches_finite_differences_of_the_exact_step():
+    x, u, dt, eps = np.array([0.2, -0.1, 0.7]), np.array([1.3, 0.0]), 0.1, 1e-6
+    Ad, Bd = linearisation(x, u, dt)
+    # The model is linearised at w = 0 here; the exact step's Jacobian then equals the expm form.
+    num_A = np.column_stack(
+        [
+            (unicycle.exact_step(x + eps * e, u, dt) - unicycle.exact_step(x - eps * e, u, dt)) / (2 * eps)
+            for e in np.eye(3)
+        ]
+    )
+    num_B = np.column_stack(
+        [
+            (unicycle.exact_step(x, u + eps * e, dt) - unicycle.exact_step(x, u - eps * e, dt)) / (2 * eps)
+            for e in np.eye(2)
+        ]
+    )
+    np.testing.assert_allclose(Ad, num_A, atol=1e-8)
+    np.testing.assert_allclose(Bd[:, 0], num_B[:, 0], atol=1e-8)
+
+
+def test_linearisation_at_rest_is_uncontrollable_and_moving_is_controllable():
+    assert not controllable(*linearisation(np.array([0.0, 0.0, 0.3]), np.zeros(2), 0.2))
+    assert controllable(*linearisation(np.array([0.0, 0.0, 0.3]), np.array([0.2, 0.0]), 0.2))
+
+
+def test_tracking_runs_and_converges(paper_config):
+    r = run_experiment(paper_config("fig10_tracking_linearised"))
+    assert r.metrics["solver_failures"] == 0
+    assert r.metrics["final_position_error"] < 0.01
+
+
+def test_terminal_constraint_is_reported_as_solver_failures(paper_config):
+    r = run_experiment(paper_config("linearised_tracking_terminal_constraint"))
+    statuses = r.control.status()
+    assert r.metrics["solver_failures"] == r.metrics["steps"]
+    assert "failed:uncontrollable_linearisation" in statuses
+    assert any(s.startswith("failed:") and "uncontrollable" not in s for s in statuses)  # infeasible QPs
+
+
+def test_stabilisation_from_rest_fails_on_the_uncontrollable_linearisation(paper_config):
+    r = run_experiment(paper_config("fig07_exponential", 'controller.type="linearised"', "initial_input=[0.0, 0.0]"))
+    assert r.control.status()[0] == "failed:uncontrollable_linearisation"
+    # With the plan used up it commands zero, stays at rest and never recovers.
+    assert r.metrics["final_state"] == pytest.approx([-0.5, 0.5, 1.0])
