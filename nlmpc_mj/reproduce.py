@@ -204,7 +204,8 @@ def reproduction_markdown(claims: list[Claim], command: str) -> str:
         "|---|---|---|---|",
     ]
     for c in claims:
-        lines.append(f"| {c.figure} | {c.claim} | {c.measured} | {'reproduced' if c.reproduced else 'differs'} |")
+        cells = [c.figure, c.claim, c.measured, "reproduced" if c.reproduced else "differs"]
+        lines.append("| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |")
     n = sum(c.reproduced for c in claims)
     lines += ["", f"{n} of {len(claims)} claims reproduced.", ""]
     return "\n".join(lines)

@@ -1,0 +1,127 @@
+"""The command line, as a user runs it: outputs, bad input (exit 2, one line, nothing written)."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nlmpc_mj.cli import main
+from nlmpc_mj.experiments import list_experiments
+from nlmpc_mj.outputs import TRAJECTORY_COLUMNS
+
+PAPER = Path(__file__).resolve().parent.parent / "experiments" / "paper"
+
+
+def cli(*args, cwd):
+    return subprocess.run(
+        [sys.executable, "-m", "nlmpc_mj.cli", *args], cwd=cwd, capture_output=True, text=True, timeout=120
+    )
+
+
+def test_run_default_writes_metrics_trajectory_and_figure(tmp_path):
+    proc = cli("run", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    out = tmp_path / "runs" / "fig07_exponential"
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["config"]["controller"]["weight_growth"] == 2.0
+    assert metrics["final_position_error"] < 0.01
+    assert metrics["steps"] == 50 and metrics["status"] == "completed"
+    for key in (
+        "integrated_error",
+        "final_state",
+        "final_heading_error",
+        "settling_time",
+        "solve_time_ms",
+        "solver_failures",
+        "max_abs_input",
+        "input_bound_violations",
+        "real_time_factor",
+    ):
+        assert key in metrics
+    rows = list(csv.reader((out / "trajectory.csv").open()))
+    assert rows[0] == TRAJECTORY_COLUMNS and len(rows) == 51
+    assert (out / "figure.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # The last row's state advanced by its held input reproduces the final state (ideal plant).
+    from nlmpc_mj import unicycle
+
+    last = np.array(rows[-1][1:6], dtype=float)
+    np.testing.assert_allclose(unicycle.exact_step(last[:3], last[3:5], 0.2), metrics["final_state"], atol=1e-9)
+
+
+def test_set_and_out(tmp_path):
+    proc = cli(
+        "run",
+        str(PAPER / "fig05_constant.toml"),
+        "--out",
+        "o",
+        "--set",
+        "controller.weight_growth=2.0",
+        "--no-figure",
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert metrics["config"]["controller"]["weight_growth"] == 2.0
+    assert metrics["final_position_error"] < 0.01  # fig 5 with exponential weights is fig 7
+    assert not (tmp_path / "o" / "figure.png").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["run", "missing.toml"], "error: missing.toml: file not found"),
+        (
+            ["run", str(PAPER / "fig07_exponential.toml"), "--set", "controller.bogus=1"],
+            f"error: {PAPER / 'fig07_exponential.toml'}: controller.bogus: unknown key",
+        ),
+        (
+            ["run", str(PAPER / "fig07_exponential.toml"), "--set", "controller.prediction_horizon=0"],
+            f"error: {PAPER / 'fig07_exponential.toml'}: controller.prediction_horizon: must be >= 1",
+        ),
+        (
+            ["run", str(PAPER / "fig07_exponential.toml"), "--set", "controller.dt=nan"],
+            f"error: {PAPER / 'fig07_exponential.toml'}: controller.dt: must be finite",
+        ),
+        (["run", "--set", "nonsense"], "error: --set: nonsense: expected KEY=VALUE"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, expected):
+    proc = cli(*args, "--out", "out", cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [proc.stderr.strip()]
+    assert proc.stderr.startswith(expected), proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root can write anywhere; covered by the file case")
+def test_unwritable_output_dir(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir(mode=0o500)
+    assert main(["run", "--out", str(ro / "x")]) == 2
+
+
+def test_output_path_that_is_a_file(tmp_path, capsys):
+    (tmp_path / "file").write_text("x")
+    assert main(["run", "--out", str(tmp_path / "file" / "sub")]) == 2
+    assert "is not a directory" in capsys.readouterr().err
+    assert (tmp_path / "file").read_text() == "x"
+
+
+def test_list_names_every_experiment_file(capsys):
+    assert main(["list"]) == 0
+    listed = {line.split()[0] for line in capsys.readouterr().out.splitlines()}
+    on_disk = {f"paper/{p.stem}" for p in PAPER.glob("*.toml")}
+    assert on_disk <= listed
+    assert set(list_experiments()) == listed
+
+
+def test_run_by_experiment_name(tmp_path):
+    proc = cli("run", "fig04_astolfi", "--out", "a", "--no-figure", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads((tmp_path / "a" / "metrics.json").read_text())["config"]["controller"]["type"] == "astolfi"

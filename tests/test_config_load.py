@@ -1,0 +1,119 @@
+"""Config loading: defaults resolved, overrides applied, every kind of bad input rejected by key."""
+
+import pytest
+
+from nlmpc_mj import ConfigError, load_config
+from nlmpc_mj.config_load import config_to_dict
+
+MINIMAL = """
+[controller]
+weight_growth = 2.0
+"""
+
+
+def test_defaults_are_the_papers_and_resolved():
+    cfg = load_config("minimal.toml", text=MINIMAL)
+    c = cfg.controller
+    assert cfg.name == "minimal"
+    assert (c.dt, c.prediction_horizon, c.control_horizon) == (0.2, 10, 10)
+    assert c.R == ((0.1, 0.0), (0.0, 0.1)) and c.P == ((0.0, 0.0), (0.0, 0.0))
+    assert (c.u_bounds, c.w_bounds) == ((-2.0, 2.0), (-3.0, 3.0))
+    assert cfg.initial_state == (-0.5, 0.5, 1.0) and cfg.initial_input == (0.1, 0.1)
+
+
+def test_feedback_law_dt_defaults_to_the_plant_step():
+    cfg = load_config("f.toml", text='[controller]\ntype = "samson"')
+    assert cfg.controller.dt == cfg.plant.timestep == 0.001
+
+
+def test_overrides_take_toml_literals_and_bare_words():
+    cfg = load_config(
+        "minimal.toml",
+        ["controller.weight_growth=1.0", "controller.solver=sqp", "controller.Q=[1.0, 2.0, 3.0]", "seed=7"],
+        text=MINIMAL,
+    )
+    assert cfg.controller.weight_growth == 1.0
+    assert cfg.controller.solver == "sqp"
+    assert cfg.controller.Q == ((1.0, 0.0, 0.0), (0.0, 2.0, 0.0), (0.0, 0.0, 3.0))
+    assert cfg.seed == 7
+
+
+def test_resolved_config_round_trips():
+    cfg = load_config("minimal.toml", text=MINIMAL)
+    again = load_config("again.toml", text=_to_toml(config_to_dict(cfg)))
+    assert again == cfg
+
+
+def _to_toml(d, prefix=""):
+    lines, tables = [], []
+    for k, v in d.items():
+        if isinstance(v, dict):
+            tables.append((k, v))
+        elif v is not None:
+            lines.append(f"{k} = {_lit(v)}")
+    out = "\n".join(lines) + "\n"
+    for k, v in tables:
+        out += f"[{prefix}{k}]\n" + _to_toml(v, f"{prefix}{k}.")
+    return out
+
+
+def _lit(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return repr(v).replace("'", '"')
+    if isinstance(v, list):
+        return "[" + ", ".join(_lit(x) for x in v) + "]"
+    return repr(v)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "key", "fragment"),
+    [
+        (["controller.gain=1"], "controller.gain", "unknown key; valid keys:"),
+        (["bogus=1"], "bogus", "unknown key"),
+        (['controller.dt="fast"'], "controller.dt", "expected a number"),
+        (["controller.prediction_horizon=2.5"], "controller.prediction_horizon", "expected an integer"),
+        (["controller.prediction_horizon=0"], "controller.prediction_horizon", "must be >= 1"),
+        (["controller.control_horizon=11"], "controller.control_horizon", "must be <= prediction_horizon"),
+        (["controller.dt=0.0"], "controller.dt", "must be > 0"),
+        (["controller.dt=-0.2"], "controller.dt", "must be > 0"),
+        (["controller.u_bounds=[2.0, -2.0]"], "controller.u_bounds", "lower bound must be below"),
+        (["controller.w_bounds=[1.0, 3.0]"], "controller.w_bounds", "must contain 0"),
+        (["initial_state=[0.0, nan, 0.0]"], "initial_state", "must be finite"),
+        (["initial_state=[0.0, 0.0]"], "initial_state", "expected a list of 3 numbers"),
+        (["controller.weight_growth=inf"], "controller.weight_growth", "must be finite"),
+        (['controller.solver="fmincon"'], "controller.solver", "valid: ipopt, sqp"),
+        (["controller.Q=[1.0, -1.0, 1.0]"], "controller.Q", "positive semi-definite"),
+        (["controller.terminal_constraint=1"], "controller.terminal_constraint", "expected true or false"),
+        (['reference.type="square"'], "reference.type", "unknown type"),
+        (["controller.dt=0.0015"], "controller.dt", "whole multiple of plant.timestep"),
+        (['controller.type="samson"', 'reference.type="circle"'], "controller.type", "setpoint only"),
+        (["controller=3"], "controller", "expected a table"),
+        (["controller.du_max=[0.0, 1.0]"], "controller.du_max", "must be > 0"),
+    ],
+)
+def test_bad_values_name_the_key_and_the_problem(overrides, key, fragment):
+    with pytest.raises(ConfigError) as info:
+        load_config("bad.toml", overrides, text=MINIMAL)
+    assert info.value.source == "bad.toml"
+    assert info.value.key == key
+    assert fragment in info.value.problem
+    assert "\n" not in info.value.one_line()
+
+
+def test_missing_file():
+    with pytest.raises(ConfigError, match="file not found"):
+        load_config("does/not/exist.toml")
+
+
+def test_invalid_toml():
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config("broken.toml", text="duration = = 3")
+
+
+def test_bad_expression_is_rejected_at_load_time():
+    text = '[reference]\ntype = "velocity"\nu_r = "__import__(\'os\')"'
+    with pytest.raises(ConfigError) as info:
+        load_config("x.toml", text=text)
+    assert info.value.key == "reference.u_r"

@@ -1,0 +1,24 @@
+"""Metrics against analytic cases."""
+
+import numpy as np
+import pytest
+
+from nlmpc_mj.metrics import integrated_error, settling_time
+
+
+def test_integrated_error_of_an_exponential_decay():
+    """|e|^2 = e^{-2t} over [0, T]: (1/T) (1 - e^{-2T}) / 2."""
+    t = np.linspace(0.0, 4.0, 40001)
+    poses = np.stack([np.exp(-t), np.zeros_like(t), np.zeros_like(t)], -1)
+    got = integrated_error(t, poses, np.zeros_like(poses))
+    assert got == pytest.approx((1 - np.exp(-8.0)) / 2 / 4.0, rel=1e-7)
+
+
+def test_settling_time_is_the_last_entry_into_the_band():
+    t = np.linspace(0.0, 10.0, 1001)
+    pos = np.where(t < 3.0, 0.5, 0.005)
+    pos[500] = 0.02  # a late excursion at t = 5 s
+    poses = np.stack([pos, np.zeros_like(t), np.zeros_like(t)], -1)
+    assert settling_time(t, poses, np.zeros_like(poses)) == pytest.approx(5.01)
+    poses[:, 2] = 0.03  # heading never inside 0.02 rad
+    assert settling_time(t, poses, np.zeros_like(poses)) is None

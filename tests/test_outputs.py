@@ -1,0 +1,33 @@
+"""Output files: trajectory.csv equals the run's trace, metrics.json is strict JSON."""
+
+import csv
+import io
+import json
+
+import numpy as np
+
+from nlmpc_mj import run_experiment
+from nlmpc_mj.outputs import metrics_json, trajectory_csv, write_atomic
+
+
+def test_trajectory_csv_equals_the_trace(paper_config):
+    r = run_experiment(paper_config("fig11_tracking_terminal_constraint", "duration=3.0"))
+    rows = list(csv.DictReader(io.StringIO(trajectory_csv(r).decode())))
+    assert len(rows) == r.metrics["steps"] == 30
+    got = np.array(
+        [[float(row[k]) for k in ("t", "x", "y", "theta", "u", "w", "x_ref", "y_ref", "theta_ref")] for row in rows]
+    )
+    want = np.column_stack([r.control.t, r.control.pose, r.control.command, r.control.ref])
+    np.testing.assert_array_equal(got, want)
+    assert {row["status"] for row in rows} == {"ok"}
+    np.testing.assert_allclose([float(row["solve_ms"]) for row in rows], r.control.solve_ms(), rtol=1e-6)
+
+
+def test_metrics_json_has_no_nan():
+    text = metrics_json({"a": float("nan"), "b": [1.0, float("inf")], "c": {"d": np.float64(2.0)}}).decode()
+    assert json.loads(text) == {"a": None, "b": [1.0, None], "c": {"d": 2.0}}
+
+
+def test_write_atomic_leaves_no_temporary_files(tmp_path):
+    write_atomic(tmp_path / "sub" / "f.txt", b"hello")
+    assert [p.name for p in (tmp_path / "sub").iterdir()] == ["f.txt"]
