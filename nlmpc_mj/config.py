@@ -68,7 +68,10 @@ class ControllerConfig:
         default=None,
         metadata=doc("State constraint on the predicted position: [x_min, x_max, y_min, y_max] in [m]."),
     )
-    solver: SolverName = field(default="ipopt", metadata=doc("NLP solver: IPOPT, or CasADi sqpmethod with qrqp."))
+    solver: SolverName = field(
+        default="sqp",
+        metadata=doc("NLP solver: sqp (sqpmethod, Gauss-Newton Hessian, qrqp; as the paper) or ipopt."),
+    )
     transcription: Transcription = field(
         default="single_shooting",
         metadata=doc("single_shooting (the paper's sequential) or multiple_shooting (simultaneous)."),

@@ -10,7 +10,7 @@ from nlmpc_mj.config import ControllerConfig
 from nlmpc_mj.controllers.base import SolveRecord
 from nlmpc_mj.controllers.nlp import build_nlp, gauss_newton_hessian, parameter_vector
 from nlmpc_mj.controllers.plan import PlanBuffer
-from nlmpc_mj.controllers.solvers import nlp_solver, succeeded
+from nlmpc_mj.controllers.solvers import nlp_solver, succeeded, violation
 from nlmpc_mj.references import Reference
 
 
@@ -43,7 +43,8 @@ class Nlmpc:
         try:
             sol = self.solver(x0=guess, p=params, lbx=pb.lbx, ubx=pb.ubx, lbg=pb.lbg, ubg=pb.ubg)
             stats = _stats(self.solver)
-            ok = succeeded(stats) and np.all(np.isfinite(np.asarray(sol["x"])))
+            gap = violation(sol["x"], sol["g"], pb.lbx, pb.ubx, pb.lbg, pb.ubg)
+            ok = succeeded(stats, gap) and bool(np.all(np.isfinite(np.asarray(sol["x"]))))
             w, cost = sol["x"], float(sol["f"])
         except RuntimeError as exc:  # an evaluation error inside CasADi: a failed solve, not a crash
             stats, ok, w, cost = {"return_status": f"error: {exc}".splitlines()[0]}, False, guess, np.nan

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import casadi as ca
+import numpy as np
 
 from nlmpc_mj.config import SolverName
 
@@ -46,6 +47,29 @@ def nlp_solver(nlp: dict, solver: SolverName, max_iter: int, hess_lag: ca.Functi
     return ca.nlpsol("nlmpc", "sqpmethod", nlp, opts)
 
 
-def succeeded(stats: dict) -> bool:
-    """Whether a solve's stats describe a usable solution."""
-    return bool(stats.get("success")) or stats.get("return_status") in ACCEPTABLE
+# sqpmethod stops with this status when a warm start is already optimal and the step is below
+# min_step_size, before it re-checks the multipliers; the point is then usable if it is feasible.
+STALLED = "Search_Direction_Becomes_Too_Small"
+FEASIBILITY_TOL = 1e-6
+
+
+def succeeded(stats: dict, violation: float = 0.0) -> bool:
+    """Whether a solve's stats describe a usable solution.
+
+    Args:
+        stats: The solver's ``stats()``.
+        violation: Largest constraint violation of the returned point (bounds and g).
+    """
+    status = stats.get("return_status")
+    if status == STALLED:
+        return violation <= FEASIBILITY_TOL
+    return bool(stats.get("success")) or status in ACCEPTABLE
+
+
+def violation(x, g, lbx, ubx, lbg, ubg) -> float:
+    """The largest violation of lbx <= x <= ubx and lbg <= g <= ubg."""
+    x, g = np.asarray(x).ravel(), np.asarray(g).ravel()
+    parts = [np.zeros(1), lbx - x, x - ubx]
+    if g.size:
+        parts += [lbg - g, g - ubg]
+    return float(np.max(np.concatenate(parts)))
