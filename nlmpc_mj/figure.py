@@ -47,7 +47,10 @@ def figure_png(result: Result) -> bytes:
         ax_u.plot(fails, np.zeros(len(fails)), "kx", ms=4, label="solver failure")
         ax_u.legend(loc="upper right", fontsize=8)
 
-    ax_xy.plot(refs[:, 0], refs[:, 1], color="0.6", ls="--", label="reference")
+    if np.ptp(refs[:, :2], axis=0).max() < 1e-12:
+        ax_xy.plot(*refs[0, :2], "k+", ms=14, mew=2, label="setpoint")
+    else:
+        ax_xy.plot(refs[:, 0], refs[:, 1], color="0.6", ls="--", label="reference")
     ax_xy.plot(poses[:, 0], poses[:, 1], "C0", label="path")
     ax_xy.plot(*poses[0, :2], "go", label="start")
     ax_xy.plot(*poses[-1, :2], "rs", label="end")
