@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 import types
 import typing
@@ -26,6 +27,9 @@ from nlmpc_mj.errors import ConfigError
 from nlmpc_mj.expression import ExpressionError, compile_expression
 
 _NESTED = {"controller": ControllerConfig, "plant": PlantConfig}
+_NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
+MAX_PLANT_STEPS = 1e8
+"""Largest number of plant steps a run may take."""
 
 
 def load_config(path: str | Path, overrides: list[str] | None = None, text: str | None = None) -> ExperimentConfig:
@@ -86,7 +90,7 @@ def config_from_dict(raw: dict[str, Any], source: str) -> ExperimentConfig:
         nested[name] = _build(cls, _table(raw.pop(name, {}), name, source), name, source)
     ref_raw = _table(raw.pop("reference", {}), "reference", source)
     ref_type = ref_raw.get("type", "setpoint")
-    if ref_type not in REFERENCE_TYPES:
+    if not isinstance(ref_type, str) or ref_type not in REFERENCE_TYPES:
         raise ConfigError(source, "reference.type", f"unknown type {ref_type!r}; valid: {', '.join(REFERENCE_TYPES)}")
     nested["reference"] = _build(REFERENCE_TYPES[ref_type], ref_raw, "reference", source)
     top = _build(ExperimentConfig, raw, "", source, skip=set(nested))
@@ -228,7 +232,36 @@ def _resolve(cfg: ExperimentConfig, source: str) -> ExperimentConfig:
         )
     if cfg.duration < ctrl.dt:
         raise ConfigError(source, "duration", f"must be at least one sample ({ctrl.dt} s)")
+    samples = cfg.duration / ctrl.dt
+    if abs(samples - round(samples)) > 1e-9 * samples:
+        raise ConfigError(source, "duration", f"must be a whole number of samples of {ctrl.dt} s, got {cfg.duration}")
+    if cfg.duration / cfg.plant.timestep > MAX_PLANT_STEPS:
+        raise ConfigError(
+            source,
+            "plant.timestep",
+            f"duration / timestep must be <= {MAX_PLANT_STEPS:.0e} steps, got {cfg.plant.timestep}",
+        )
+    if (ctrl.prediction_horizon - 1) * math.log10(ctrl.weight_growth) > 300:
+        raise ConfigError(source, "controller.weight_growth", "weight_growth^(p-1) overflows; use a smaller value")
+    if not _NAME.fullmatch(cfg.name):
+        raise ConfigError(
+            source, "name", f"must be letters, digits, '_', '-' or '.', not starting with '.', got {cfg.name!r}"
+        )
+    _check_reference(cfg, ctrl.prediction_horizon * ctrl.dt, source)
     return dataclasses.replace(cfg, controller=ctrl)
+
+
+def _check_reference(cfg: ExperimentConfig, horizon: float, source: str) -> None:
+    """Velocity-reference expressions must be finite over the run and the horizon after it."""
+    ref = cfg.reference
+    if ref.type != "velocity":
+        return
+    t = np.linspace(0.0, cfg.duration + horizon, 2001)
+    for key in ("u_r", "w_r"):
+        values = compile_expression(getattr(ref, key))(t)
+        if not np.all(np.isfinite(values)):
+            bad = t[~np.isfinite(values)][0]
+            raise ConfigError(source, f"reference.{key}", f"is not finite at t = {bad:g} s")
 
 
 def config_to_dict(cfg: Any) -> Any:

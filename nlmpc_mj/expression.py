@@ -45,7 +45,8 @@ def compile_expression(text: str) -> Callable[[np.ndarray], np.ndarray]:
 
     def evaluate(t: np.ndarray) -> np.ndarray:
         t = np.asarray(t, dtype=float)
-        return np.broadcast_to(_eval(tree, t), t.shape).astype(float)
+        with np.errstate(all="ignore"):  # NaN and inf are the caller's to judge (config_load rejects them)
+            return np.broadcast_to(_eval(tree, t), t.shape).astype(float)
 
     return evaluate
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -144,10 +145,12 @@ def evaluate_claims(runs: dict[str, Result]) -> list[Claim]:
         ("linearised_tracking_terminal_constraint", "a terminal constraint"),
     ):
         r = f[key]
+        reasons = Counter(s.removeprefix("failed:") for s in r.control.status() if s.startswith("failed:"))
+        why = "; ".join(f"{n} x {reason}" for reason, n in reasons.most_common(2)) or "no QP failed"
         add(
             "sec 4.2",
-            f"the linearised MPC cannot be solved with {what}",
-            f"{r.metrics['solver_failures']} of {r.metrics['steps']} QPs failed; final position error "
+            f"the linearised MPC does not succeed with {what}",
+            f"{r.metrics['solver_failures']} of {r.metrics['steps']} QPs failed ({why}); final position error "
             f"{_offset(r):.3f} m, integrated error {r.metrics['integrated_error']:.3g}",
             r.metrics["solver_failures"] > 0 or _offset(r) > 5 * SETTLE_POSITION,
         )

@@ -91,6 +91,13 @@ def _lit(v):
         (['controller.type="samson"', 'reference.type="circle"'], "controller.type", "setpoint only"),
         (["controller=3"], "controller", "expected a table"),
         (["controller.du_max=[0.0, 1.0]"], "controller.du_max", "must be > 0"),
+        (["reference.type=[1]"], "reference.type", "unknown type"),
+        (["controller.weight_growth=1e200"], "controller.weight_growth", "overflows"),
+        (["plant.timestep=1e-300", "controller.dt=0.2"], "plant.timestep", "steps"),
+        (["plant.timestep=1e-9", "controller.dt=0.2"], "plant.timestep", "steps"),
+        (['name="../../etc"'], "name", "must be letters"),
+        (["duration=10.3"], "duration", "whole number of samples"),
+        (['reference.type="velocity"', 'reference.u_r="t/0"'], "reference.u_r", "not finite"),
     ],
 )
 def test_bad_values_name_the_key_and_the_problem(overrides, key, fragment):

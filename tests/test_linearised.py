@@ -24,7 +24,7 @@ def test_linearisation_matches_finite_differences_of_the_exact_step():
         ]
     )
     np.testing.assert_allclose(Ad, num_A, atol=1e-8)
-    np.testing.assert_allclose(Bd[:, 0], num_B[:, 0], atol=1e-8)
+    np.testing.assert_allclose(Bd, num_B, atol=1e-8)
 
 
 def test_linearisation_at_rest_is_uncontrollable_and_moving_is_controllable():

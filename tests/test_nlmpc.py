@@ -7,19 +7,19 @@ from nlmpc_mj import load_config, run_experiment
 
 
 def test_infeasible_terminal_constraint_runs_to_the_end_counting_failures(paper_config):
-    """p = m = 1 with a terminal constraint at the origin: 0.4 m of travel cannot reach it."""
+    """p = m = 3 with a terminal constraint at the origin: 1.2 m of travel cannot reach it."""
     cfg = paper_config(
         "fig08_terminal_constraint",
         "initial_state=[2.0, -1.0, 1.0]",
-        "controller.prediction_horizon=1",
-        "controller.control_horizon=1",
+        "controller.prediction_horizon=3",
+        "controller.control_horizon=3",
         "duration=2.0",
     )
     r = run_experiment(cfg)
     assert r.metrics["status"] == "completed"
     assert r.metrics["steps"] == 10
     assert r.metrics["solver_failures"] == 10
-    # No successful plan ever existed beyond the 1-sample initial one: zero velocity is commanded.
+    # No solve ever succeeded, so there is no plan to fall back on: zero velocity throughout.
     np.testing.assert_array_equal(np.array(r.control.command), 0.0)
     np.testing.assert_allclose(r.metrics["final_state"], [2.0, -1.0, 1.0])
 

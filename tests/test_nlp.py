@@ -3,7 +3,6 @@ between transcriptions and solvers."""
 
 import dataclasses
 
-import casadi as ca
 import numpy as np
 import pytest
 
@@ -126,14 +125,16 @@ def test_transcriptions_and_solvers_reach_the_same_optimum(terminal_constraint):
         np.testing.assert_allclose(U, ref_U, atol=1e-4, err_msg=str(key))
 
 
-def test_gauss_newton_hessian_is_psd_and_exact_for_linear_residuals():
+def test_gauss_newton_hessian_equals_2_jt_j_by_finite_differences():
     cfg = ControllerConfig(dt=0.2, prediction_horizon=5, control_horizon=5, weight_growth=2.0)
     pb = build_nlp(cfg)
-    H = gauss_newton_hessian(pb)
     w = np.random.default_rng(0).uniform(-1, 1, pb.nlp["x"].numel())
     par = parameter_vector(X0, U_PREV, np.zeros((5, 3)))
-    hess = np.asarray(H(w, par, 1.0, np.zeros(0)))
+    hess = np.asarray(gauss_newton_hessian(pb)(w, par, 0.7, np.zeros(0)))
+    r = lambda z: np.asarray(pb.residual(z, par)).ravel()  # noqa: E731
+    eps = 1e-6
+    J = np.column_stack([(r(w + eps * e) - r(w - eps * e)) / (2 * eps) for e in np.eye(len(w))])
+    np.testing.assert_allclose(hess, 0.7 * 2 * J.T @ J, rtol=1e-6, atol=1e-6)
     assert np.linalg.eigvalsh(hess).min() >= -1e-9
-    exact = np.asarray(ca.Function("h", [pb.nlp["x"], pb.nlp["p"]], [ca.hessian(pb.nlp["f"], pb.nlp["x"])[0]])(w, par))
-    # The input-change block (residuals linear in u) is identical; the state part differs by curvature.
-    assert np.linalg.norm(hess - exact) < np.linalg.norm(exact)
+    # The cost is exactly the sum of squares the Hessian approximates.
+    assert float(pb.cost(w, par)) == pytest.approx(float(r(w) @ r(w)), rel=1e-12)

@@ -105,7 +105,14 @@ class LinearisedMpc:
             lbg += [0.0] * NX
             ubg += [0.0] * NX
         qp = {"x": ca.vec(du), "p": params, "f": ca.sumsqr(ca.vertcat(*residuals)), "g": ca.vertcat(*g)}
-        opts = {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False}
+        # The exponential weights span gamma^(p-1) = 2^19: qrqp needs more than its default iterations.
+        opts = {
+            "print_iter": False,
+            "print_header": False,
+            "print_info": False,
+            "error_on_fail": False,
+            "max_iter": 2000,
+        }
         self.solver = ca.qpsol("linearised", "qrqp", qp, opts)
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
         rate = np.inf * np.ones(NU) if cfg.du_max is None else np.array(cfg.du_max)

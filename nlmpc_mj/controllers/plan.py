@@ -14,8 +14,10 @@ class PlanBuffer:
     """
 
     def __init__(self, control_horizon: int, initial_input: np.ndarray) -> None:
+        # The initial input seeds the first warm start, but it is not a solved plan: until a solve
+        # succeeds, a failure commands zero velocity.
         self.plan = np.tile(np.asarray(initial_input, dtype=float), (control_horizon, 1))
-        self.used = 0
+        self.used = control_horizon
         self.failures = 0
 
     def accept(self, plan: np.ndarray) -> np.ndarray:
@@ -34,7 +36,7 @@ class PlanBuffer:
 
     def shifted(self) -> np.ndarray:
         """The warm start for the next solve: the plan shifted by the samples used, last input held."""
-        start = min(self.used + 1, len(self.plan))
+        start = min(self.used + 1, len(self.plan)) if self.used < len(self.plan) else 0
         rest = self.plan[start:]
         pad = np.repeat(self.plan[-1:], len(self.plan) - len(rest), axis=0)
         return np.concatenate([rest, pad]) if len(rest) else pad
