@@ -15,7 +15,7 @@
       </default>
       <default class="wheel">
         <joint type="hinge" axis="0 1 0" damping="0.0001" armature="0.00001"/>
-        <velocity kv="0.1" ctrlrange="-70 70" forcerange="-0.25 0.25"/>
+        <velocity kv="0.1" ctrlrange="-70 70" forcerange="-0.15 0.15"/>
       </default>
       <default class="castor">
         <!-- condim 1: a frictionless ball that glides in every direction -->
@@ -33,11 +33,11 @@
   <worldbody>
     <body name="chassis" pos="0 0 0.035" childclass="diffdrive">
       <freejoint name="root"/>
-      <!-- mass and inertia of a 0.20 x 0.16 x 0.05 m box of 1.5 kg, centre 2 cm behind the axle -->
-      <inertial pos="-0.02 0 0.02" mass="1.5" diaginertia="0.003512 0.005312 0.008"/>
-      <geom name="chassis_visual" class="visual" type="box" size="0.1 0.08 0.025" pos="-0.02 0 0.02" material="body"/>
-      <geom name="chassis_collision" class="collision" type="box" size="0.1 0.08 0.025" pos="-0.02 0 0.02" contype="0" conaffinity="0"/>
-      <geom name="heading_visual" class="visual" type="box" size="0.03 0.01 0.003" pos="0.05 0 0.047" rgba="1 0.6 0.1 1"/>
+      <!-- mass and inertia of a 0.20 x 0.16 x 0.05 m box of 1.5 kg, centre of mass 5 cm behind the axle, at axle height -->
+      <inertial pos="-0.035 0 0" mass="1.5" diaginertia="0.003512 0.005312 0.008"/>
+      <geom name="chassis_visual" class="visual" type="box" size="0.1 0.08 0.025" pos="-0.04 0 0.005" material="body"/>
+      <geom name="chassis_collision" class="collision" type="box" size="0.1 0.08 0.025" pos="-0.04 0 0.005" contype="0" conaffinity="0"/>
+      <geom name="heading_visual" class="visual" type="box" size="0.03 0.01 0.003" pos="0.03 0 0.032" rgba="1 0.6 0.1 1"/>
       <geom name="castor_collision" class="castor" pos="-0.1 0 -0.0175" material="hub"/>
       <body name="left_wheel" pos="0 0.075 0">
         <joint name="left_wheel" class="wheel"/>

@@ -154,10 +154,14 @@ REFERENCE_TYPES: dict[str, type] = {
 class PlantConfig:
     """The simulated robot the controller drives."""
 
-    type: Literal["kinematic"] = field(
-        default="kinematic", metadata=doc("kinematic: the exact unicycle with zero-order hold.")
+    type: Literal["kinematic", "mujoco"] = field(
+        default="kinematic",
+        metadata=doc("kinematic: the exact unicycle with zero-order hold; mujoco: the MJCF robot."),
     )
-    timestep: float = field(default=0.001, metadata=doc("Plant integration step in [s].", positive=True))
+    timestep: float | None = field(
+        default=None,
+        metadata=doc("Plant step in [s]. Default: 0.001 kinematic, 0.002 mujoco (physics).", positive=True),
+    )
 
 
 @dataclass(frozen=True)

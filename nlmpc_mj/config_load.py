@@ -201,6 +201,9 @@ def _matrix(value: Any, n: int, psd: bool, fail) -> tuple[tuple[float, ...], ...
 
 
 def _resolve(cfg: ExperimentConfig, source: str) -> ExperimentConfig:
+    if cfg.plant.timestep is None:
+        step = 0.002 if cfg.plant.type == "mujoco" else 0.001
+        cfg = dataclasses.replace(cfg, plant=dataclasses.replace(cfg.plant, timestep=step))
     ctrl = cfg.controller
     if ctrl.dt is None:
         ctrl = dataclasses.replace(ctrl, dt=0.2 if ctrl.is_mpc else cfg.plant.timestep)

@@ -19,14 +19,15 @@ WHEEL_MASS = 0.1
 """Mass of one wheel in [kg]."""
 WHEEL_KV = 0.1
 """Velocity-actuator gain in [N m s/rad]: wheel-speed time constant about 11 ms with the robot's inertia."""
-WHEEL_TORQUE_LIMIT = 0.25
-"""Actuator force range in [N m], below the friction limit mu m g r / 2 = 0.29 N m for mu = 1."""
+WHEEL_TORQUE_LIMIT = 0.15
+"""Actuator force range in [N m], below the friction limit mu N r = 0.19 N m per wheel (65% of the weight)."""
 WHEEL_SPEED_LIMIT = 70.0
 """Actuator ctrlrange in [rad/s]: |u| = 2 with |w| = 3 needs (2 + 3 * 0.075) / 0.035 = 63.6 rad/s."""
 CASTOR_OFFSET = 0.1
 """Castor distance behind the axle in [m]."""
-COM_OFFSET = -0.02
-"""Chassis centre of mass along x from the axle in [m] (inside the support triangle)."""
+COM_OFFSET = -0.035
+"""Chassis centre of mass along x from the axle in [m], at axle height: inside the support triangle, and far
+enough back that full reverse torque (5.0 m/s^2) cannot tip it forward (that needs g * 0.035 / 0.035 = 9.8 m/s^2)."""
 
 
 def _mjcf_dir() -> Path:

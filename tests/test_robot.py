@@ -79,3 +79,14 @@ def test_steps_under_random_controls_without_warnings(model):
         mujoco.mj_step(model, data)
     assert warnings(data) == {}
     assert np.all(np.isfinite(data.qpos))
+
+
+def test_closed_loop_fig07_in_mujoco_reaches_the_origin(paper_config):
+    """Issue 3's nominal closed-loop check: within 0.02 m and 0.05 rad of the origin after 10 s."""
+    from nlmpc_mj import run_experiment
+
+    r = run_experiment(paper_config("fig07_exponential", 'plant.type="mujoco"'))
+    assert r.metrics["status"] == "completed"
+    assert r.metrics["final_position_error"] < 0.02
+    assert r.metrics["final_heading_error"] < 0.05
+    assert r.metrics["physics_warnings"] == {}

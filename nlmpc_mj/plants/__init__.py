@@ -1,4 +1,4 @@
-"""Plants: the simulated robot the controller drives (the exact unicycle; MuJoCo in its own module)."""
+"""Plants: the simulated robot the controller drives, the exact unicycle or the MuJoCo robot."""
 
 from __future__ import annotations
 
@@ -10,6 +10,10 @@ __all__ = ["Plant", "make_plant"]
 
 def make_plant(cfg: ExperimentConfig) -> Plant:
     """Build the plant a config names, placed at the initial state."""
+    if cfg.plant.type == "mujoco":
+        from nlmpc_mj.plants.mujoco_plant import MujocoPlant
+
+        return MujocoPlant(cfg.plant.timestep, cfg.initial_state)
     from nlmpc_mj.plants.kinematic import KinematicPlant
 
     return KinematicPlant(cfg.plant.timestep, cfg.initial_state)
