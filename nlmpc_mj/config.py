@@ -184,7 +184,6 @@ class ExperimentConfig:
 
     @property
     def control_dt(self) -> float:
-        """The controller's sample time in [s], with its default resolved."""
-        if self.controller.dt is not None:
-            return self.controller.dt
-        return 0.2 if self.controller.is_mpc else self.plant.timestep
+        """The controller's sample time in [s] (config_load resolves its default)."""
+        assert self.controller.dt is not None, "use nlmpc_mj.load_config, which resolves defaults"
+        return self.controller.dt

@@ -152,8 +152,3 @@ class LinearisedMpc:
             fallback=not ok,
         )
         return u, record
-
-    @property
-    def failures(self) -> int:
-        """QPs that failed (infeasible, or an uncontrollable linearisation) so far."""
-        return self.plan.failures

@@ -64,11 +64,6 @@ class Nlmpc:
         )
         return u, record
 
-    @property
-    def failures(self) -> int:
-        """Solves that failed so far."""
-        return self.plan.failures
-
 
 def _stats(solver) -> dict:
     # CasADi's sqpmethod can fail inside stats() after a failed QP ("construction from null").

@@ -61,14 +61,17 @@ class MujocoPlant:
         poses = np.empty((steps, 3))
         for i in range(steps):
             mujoco.mj_step(self.model, self.data)
-            self.failure = self._check()
+            yaw, pitch, roll = yaw_pitch_roll(self.data.qpos[3:7])
+            self.failure = self._check(pitch, roll)
             if self.failure is not None:
                 return poses[:i]
-            poses[i] = self.pose()
+            poses[i] = self._unwrapped(yaw)
         return poses
 
     def pose(self) -> np.ndarray:
-        yaw = yaw_pitch_roll(self.data.qpos[3:7])[0]
+        return self._unwrapped(yaw_pitch_roll(self.data.qpos[3:7])[0])
+
+    def _unwrapped(self, yaw: float) -> np.ndarray:
         # Unwrap: take the 2 pi branch nearest the last yaw (steps are far below pi apart).
         self._yaw += float(np.angle(np.exp(1j * (yaw - self._yaw))))
         return np.array([self.data.qpos[0], self.data.qpos[1], self._yaw])
@@ -86,13 +89,12 @@ class MujocoPlant:
             if self.data.warning[i].number
         }
 
-    def _check(self) -> str | None:
+    def _check(self, pitch: float, roll: float) -> str | None:
         for w in _FATAL:
             if self.data.warning[w].number:
                 return f"physics warning {w.name}"
         if not np.all(np.isfinite(self.data.qpos)):
             return "non-finite state"
-        _, pitch, roll = yaw_pitch_roll(self.data.qpos[3:7])
         self._max_tilt = max(self._max_tilt, abs(pitch), abs(roll))
         if self._max_tilt > TIP_LIMIT:
             return "tipped"
