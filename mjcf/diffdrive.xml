@@ -44,14 +44,14 @@
         <inertial pos="0 0 0" mass="0.1" diaginertia="0.0000340 0.0000613 0.0000340"/>
         <geom name="left_wheel_visual" class="visual" type="cylinder" size="0.035 0.01" quat="0.7071068 0.7071068 0 0" material="tyre"/>
         <geom name="left_hub_visual" class="visual" type="cylinder" size="0.012 0.0105" quat="0.7071068 0.7071068 0 0" material="hub"/>
-        <geom name="left_wheel_collision" class="collision" type="sphere" size="0.035" mass="0"/>
+        <geom name="left_wheel_collision" class="collision" type="sphere" size="0.035" mass="0" priority="2"/>
       </body>
       <body name="right_wheel" pos="0 -0.075 0">
         <joint name="right_wheel" class="wheel"/>
         <inertial pos="0 0 0" mass="0.1" diaginertia="0.0000340 0.0000613 0.0000340"/>
         <geom name="right_wheel_visual" class="visual" type="cylinder" size="0.035 0.01" quat="0.7071068 0.7071068 0 0" material="tyre"/>
         <geom name="right_hub_visual" class="visual" type="cylinder" size="0.012 0.0105" quat="0.7071068 0.7071068 0 0" material="hub"/>
-        <geom name="right_wheel_collision" class="collision" type="sphere" size="0.035" mass="0"/>
+        <geom name="right_wheel_collision" class="collision" type="sphere" size="0.035" mass="0" priority="2"/>
       </body>
     </body>
   </worldbody>

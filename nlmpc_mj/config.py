@@ -151,6 +151,69 @@ REFERENCE_TYPES: dict[str, type] = {
 
 
 @dataclass(frozen=True)
+class PushConfig:
+    """An external force on the chassis, constant over a time window (world frame)."""
+
+    time: float = field(default=1.0, metadata=doc("Start time in [s].", minimum=0.0))
+    force: tuple[float, float] = field(default=(5.0, 0.0), metadata=doc("[fx, fy] in [N], world frame."))
+    duration: float = field(default=0.1, metadata=doc("How long it acts in [s].", positive=True))
+
+
+@dataclass(frozen=True)
+class MismatchConfig:
+    """How the plant differs from the controller's nominal kinematic model. Defaults: no mismatch."""
+
+    wheel_radius_left_scale: float = field(
+        default=1.0, metadata=doc("True left wheel radius / nominal.", positive=True, mujoco=True)
+    )
+    wheel_radius_right_scale: float = field(
+        default=1.0, metadata=doc("True right wheel radius / nominal.", positive=True, mujoco=True)
+    )
+    track_width_scale: float = field(
+        default=1.0, metadata=doc("True track width / nominal.", positive=True, mujoco=True)
+    )
+    actuator_kv_scale: float = field(
+        default=1.0,
+        metadata=doc("Velocity-actuator gain kv / nominal (lower: slower loop).", positive=True, mujoco=True),
+    )
+    wheel_torque_limit: float | None = field(
+        default=None, metadata=doc("Wheel torque limit in [N m] (default: nominal).", positive=True, mujoco=True)
+    )
+    chassis_mass_scale: float = field(
+        default=1.0, metadata=doc("Chassis mass / nominal; inertia scales with it.", positive=True, mujoco=True)
+    )
+    com_offset: tuple[float, float] = field(
+        default=(0.0, 0.0), metadata=doc("Chassis centre-of-mass shift [x, y] in [m].", mujoco=True)
+    )
+    wheel_friction: tuple[float, float, float] | None = field(
+        default=None,
+        metadata=doc("Wheel friction [sliding, torsional, rolling] (default: nominal).", minimum=0.0, mujoco=True),
+    )
+    castor_friction: tuple[float, float, float] | None = field(
+        default=None,
+        metadata=doc(
+            "Castor friction [sliding, torsional, rolling] (default: frictionless).", minimum=0.0, mujoco=True
+        ),
+    )
+    floor_slope: float = field(
+        default=0.0, metadata=doc("Floor slope in [deg], downhill towards +x.", mujoco=True, bound=30.0)
+    )
+    sensor_noise_std: tuple[float, float, float] = field(
+        default=(0.0, 0.0, 0.0), metadata=doc("Gaussian measurement noise std [m, m, rad].", minimum=0.0)
+    )
+    measurement_delay: float = field(default=0.0, metadata=doc("Age of the measured pose in [s].", minimum=0.0))
+    actuation_delay: float = field(
+        default=0.0,
+        metadata=doc("Delay of the wheel-speed targets in [s] (MuJoCo actuator delay).", minimum=0.0, mujoco=True),
+    )
+    computation_delay: float | Literal["measured"] = field(
+        default=0.0,
+        metadata=doc("Delay in [s] before a new input applies, or 'measured': the solve's own wall time.", minimum=0.0),
+    )
+    push: PushConfig | None = field(default=None, metadata=doc("An external force impulse on the chassis."))
+
+
+@dataclass(frozen=True)
 class PlantConfig:
     """The simulated robot the controller drives."""
 
@@ -162,6 +225,7 @@ class PlantConfig:
         default=None,
         metadata=doc("Plant step in [s]. Default: 0.001 kinematic, 0.002 mujoco (physics).", positive=True),
     )
+    mismatch: MismatchConfig = field(default_factory=MismatchConfig)
 
 
 @dataclass(frozen=True)

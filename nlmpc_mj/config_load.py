@@ -21,6 +21,7 @@ from nlmpc_mj.config import (
     REFERENCE_TYPES,
     ControllerConfig,
     ExperimentConfig,
+    MismatchConfig,
     PlantConfig,
 )
 from nlmpc_mj.errors import ConfigError
@@ -124,9 +125,19 @@ def _convert(value: Any, hint: Any, meta: Any, key: str, source: str) -> Any:
 
     origin = typing.get_origin(hint)
     args = typing.get_args(hint)
-    if origin in (typing.Union, types.UnionType) and type(None) in args:
-        inner = next(a for a in args if a is not type(None))
-        return _convert(value, inner, meta, key, source)
+    if origin in (typing.Union, types.UnionType):
+        members = [a for a in args if a is not type(None)]
+        if len(members) == 1:
+            return _convert(value, members[0], meta, key, source)
+        problems = []
+        for member in members:
+            try:
+                return _convert(value, member, meta, key, source)
+            except ConfigError as exc:
+                problems.append(exc.problem)
+        fail(" or ".join(problems))
+    if dataclasses.is_dataclass(hint):
+        return _build(hint, _table(value, key, source), key, source)
     if "matrix" in meta:
         return _matrix(value, int(meta["matrix"]), bool(meta.get("psd")), fail)
     if origin is Literal:
@@ -177,6 +188,8 @@ def _number(value: Any, fail) -> float:
 
 
 def _check_number(value: float, meta: Any, fail) -> None:
+    if "bound" in meta and abs(value) > meta["bound"]:
+        fail(f"must be within +-{meta['bound']}, got {value!r}")
     if meta.get("positive") and not value > 0:
         fail(f"must be > 0, got {value!r}")
     if "minimum" in meta and value < meta["minimum"]:
@@ -246,12 +259,34 @@ def _resolve(cfg: ExperimentConfig, source: str) -> ExperimentConfig:
         )
     if (ctrl.prediction_horizon - 1) * math.log10(ctrl.weight_growth) > 300:
         raise ConfigError(source, "controller.weight_growth", "weight_growth^(p-1) overflows; use a smaller value")
+    _check_mismatch(cfg, ctrl.dt, source)
     if not _NAME.fullmatch(cfg.name):
         raise ConfigError(
             source, "name", f"must be letters, digits, '_', '-' or '.', not starting with '.', got {cfg.name!r}"
         )
     _check_reference(cfg, ctrl.prediction_horizon * ctrl.dt, source)
     return dataclasses.replace(cfg, controller=ctrl)
+
+
+def _check_mismatch(cfg: ExperimentConfig, dt: float, source: str) -> None:
+    """Mismatch keys that need the physical plant, and delays that fit the sample time."""
+    mis = cfg.plant.mismatch
+    if cfg.plant.type != "mujoco":
+        nominal = MismatchConfig()
+        for f in dataclasses.fields(mis):
+            if f.metadata.get("mujoco") and getattr(mis, f.name) != getattr(nominal, f.name):
+                raise ConfigError(source, f"plant.mismatch.{f.name}", "needs plant.type = 'mujoco'")
+        if mis.push is not None:
+            raise ConfigError(source, "plant.mismatch.push", "needs plant.type = 'mujoco'")
+    if isinstance(mis.computation_delay, float) and mis.computation_delay > dt:
+        raise ConfigError(
+            source,
+            "plant.mismatch.computation_delay",
+            f"must be <= controller.dt ({dt} s), got {mis.computation_delay}",
+        )
+    for key in ("measurement_delay", "actuation_delay"):
+        if getattr(mis, key) > 1.0:
+            raise ConfigError(source, f"plant.mismatch.{key}", f"must be <= 1 s, got {getattr(mis, key)}")
 
 
 def _check_reference(cfg: ExperimentConfig, horizon: float, source: str) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -44,14 +45,18 @@ def simulate(
     control = ControlTrace()
     times, poses = [np.zeros(1)], [plant.pose()[None, :]]
     status, reason = "completed", None
+    delay = cfg.plant.mismatch.computation_delay
+    overruns = 0
     logger.begin(cfg, reference)
     start = time.perf_counter()
     try:
         for k in range(samples):
             t = k * every * h
             measured = plant.measure()
+            solve_start = time.perf_counter()
             command, record = controller.compute(t, measured)
-            plant.apply(command)
+            lag = _delay_steps(delay, time.perf_counter() - solve_start, h, every)
+            overruns += lag.overrun
             ref = reference.state(t)
             control.t.append(t)
             control.pose.append(poses[-1][-1].copy())
@@ -62,7 +67,11 @@ def simulate(
             logger.control(t, poses[-1][-1], command, ref, record)
             if record is not None and not record.success:
                 logger.event(t, "warn", f"solver failure at t={t:.3f} s: {record.status}")
-            stepped = plant.advance(every)
+            # The old input holds while the new one is computed (computation delay), then the new one.
+            stepped = plant.advance(lag.steps) if lag.steps else np.empty((0, 3))
+            if plant.failure is None:
+                plant.apply(command)
+                stepped = np.concatenate([stepped, plant.advance(every - lag.steps)])
             step_times = t + h * np.arange(1, len(stepped) + 1)
             times.append(step_times)
             poses.append(stepped)
@@ -81,8 +90,26 @@ def simulate(
         refs = reference.state(all_times)
         metrics = compute_metrics(cfg, control, all_times, all_poses, refs, wall)
         metrics.update(plant.metrics())
+        metrics["computation_overruns"] = overruns
         metrics["status"] = status
         metrics["failure_reason"] = reason
         metrics["config"] = config_to_dict(cfg)
         logger.end(metrics)
     return Result(cfg, metrics, control, all_times, all_poses, refs)
+
+
+@dataclass(frozen=True)
+class _Lag:
+    steps: int
+    overrun: bool
+
+
+def _delay_steps(delay: float | str, compute_time: float, h: float, every: int) -> _Lag:
+    """Plant steps before a new input applies: a fixed delay, or the measured compute time.
+
+    A measured time longer than the sample is cut to the sample (the input then applies at the next
+    sample) and counted as an overrun.
+    """
+    seconds = compute_time if delay == "measured" else float(delay)
+    steps = int(np.ceil(seconds / h - 1e-9))
+    return _Lag(min(steps, every), steps > every)

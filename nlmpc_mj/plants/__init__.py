@@ -13,7 +13,7 @@ def make_plant(cfg: ExperimentConfig) -> Plant:
     if cfg.plant.type == "mujoco":
         from nlmpc_mj.plants.mujoco_plant import MujocoPlant
 
-        return MujocoPlant(cfg.plant.timestep, cfg.initial_state)
+        return MujocoPlant(cfg)
     from nlmpc_mj.plants.kinematic import KinematicPlant
 
-    return KinematicPlant(cfg.plant.timestep, cfg.initial_state)
+    return KinematicPlant(cfg)

@@ -5,21 +5,24 @@ from __future__ import annotations
 import numpy as np
 
 from nlmpc_mj import unicycle
+from nlmpc_mj.config import ExperimentConfig
+from nlmpc_mj.plants.sensor import Sensor
 
 
 class KinematicPlant:
-    """Integrates x' = u cos th, y' = u sin th, th' = w exactly; measurement is the true pose.
+    """Integrates x' = u cos th, y' = u sin th, th' = w exactly; measures through the sensor.
 
     Args:
-        timestep: Step at which poses are reported, in [s].
-        initial_state: [x, y, theta] at t = 0.
+        cfg: The resolved config: plant timestep, initial state, and the sensor mismatch (noise, delay).
     """
 
-    def __init__(self, timestep: float, initial_state: tuple[float, float, float]) -> None:
-        self.timestep = float(timestep)
+    def __init__(self, cfg: ExperimentConfig) -> None:
+        mis = cfg.plant.mismatch
+        self.timestep = float(cfg.plant.timestep)
         self.failure: str | None = None
-        self._pose = np.array(initial_state, dtype=float)
+        self._pose = np.array(cfg.initial_state, dtype=float)
         self._command = np.zeros(2)
+        self.sensor = Sensor(mis.sensor_noise_std, mis.measurement_delay, self.timestep, cfg.seed, self._pose)
 
     def apply(self, command: np.ndarray) -> None:
         self._command = np.asarray(command, dtype=float).copy()
@@ -35,13 +38,14 @@ class KinematicPlant:
             poses = poses[: np.argmin(np.all(np.isfinite(poses), axis=1))]
         if len(poses):
             self._pose = poses[-1].copy()
+        self.sensor.record(poses)
         return poses
 
     def pose(self) -> np.ndarray:
         return self._pose.copy()
 
     def measure(self) -> np.ndarray:
-        return self._pose.copy()
+        return self.sensor.measure()
 
     def metrics(self) -> dict[str, object]:
         return {}

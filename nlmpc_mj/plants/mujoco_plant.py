@@ -1,7 +1,8 @@
 """The physical plant: the MJCF two-wheel-plus-castor robot simulated in MuJoCo (no CasADi here).
 
 The command (u, w) becomes wheel-speed targets through the controller's nominal wheel radius and
-track width; the measured pose is the chassis pose, with the yaw unwrapped.
+track width (its belief, not the true, mismatched values). The true pose is the chassis pose with
+the yaw unwrapped; the measured pose adds the configured delay and noise.
 """
 
 from __future__ import annotations
@@ -10,6 +11,9 @@ import mujoco
 import numpy as np
 
 from nlmpc_mj import robot
+from nlmpc_mj.config import ExperimentConfig
+from nlmpc_mj.plants.model import build_model, wheel_radii
+from nlmpc_mj.plants.sensor import Sensor
 
 TIP_LIMIT = 0.5
 """Roll or pitch in [rad] beyond which the robot counts as tipped."""
@@ -18,86 +22,143 @@ LIFT_LIMIT = 0.02
 _FATAL = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
 
 
-def yaw_pitch_roll(quat: np.ndarray) -> tuple[float, float, float]:
-    """Z-Y-X Euler angles in [rad] of a unit quaternion [w, x, y, z]."""
-    w, x, y, z = quat
+def euler(quats: np.ndarray) -> np.ndarray:
+    """Z-Y-X Euler angles [yaw, pitch, roll] in [rad] of unit quaternions [w, x, y, z], shape (N, 3)."""
+    w, x, y, z = np.moveaxis(np.atleast_2d(quats), -1, 0)
     yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
     roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    return float(yaw), float(pitch), float(roll)
+    return np.stack([yaw, pitch, roll], -1)
+
+
+def rotations(quats: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N, 3, 3) of unit quaternions [w, x, y, z]."""
+    w, x, y, z = np.moveaxis(np.atleast_2d(quats), -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
 
 
 class MujocoPlant:
-    """The MJCF robot, stepped at its own timestep with the command held.
+    """The MJCF robot with its mismatch, stepped at the physics timestep with the command held.
 
     Args:
-        timestep: Physics timestep in [s].
-        initial_state: [x, y, theta] at t = 0.
+        cfg: The resolved experiment config (plant, mismatch, initial state and seed).
     """
 
-    def __init__(self, timestep: float, initial_state: tuple[float, float, float]) -> None:
-        self.model = mujoco.MjModel.from_xml_path(str(robot.SCENE))
-        self.model.opt.timestep = timestep
-        # A blow-up must end the run, never be silently reset.
-        self.model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
+    def __init__(self, cfg: ExperimentConfig) -> None:
+        mis = cfg.plant.mismatch
+        self.timestep = float(cfg.plant.timestep)
+        self.model = build_model(mis, self.timestep)
         self.data = mujoco.MjData(self.model)
         mujoco.mj_resetDataKeyframe(self.model, self.data, self.model.key("home").id)
-        x, y, th = initial_state
-        self.data.qpos[:3] = [x, y, self.data.qpos[2]]
+        x, y, th = cfg.initial_state
+        self.radii = np.array(wheel_radii(mis))
+        self.data.qpos[:3] = [x, y, self.radii.mean()]
         self.data.qpos[3:7] = [np.cos(th / 2), 0.0, 0.0, np.sin(th / 2)]
         mujoco.mj_forward(self.model, self.data)
-        self.timestep = float(timestep)
         self.failure: str | None = None
-        self._rest_height = float(self.data.qpos[2])
-        self._yaw = float(th)
+        self._rest_height = float(self.radii.max())
         self._chassis = self.model.body("chassis").id
-        self._max_tilt = 0.0
+        self._wheel_offsets = np.array([self.model.body(f"{s}_wheel").pos for s in ("left", "right")])
+        self._push = mis.push
+        self._yaw = float(th)
+        self._command = np.zeros(2)
+        self.sensor = Sensor(mis.sensor_noise_std, mis.measurement_delay, self.timestep, cfg.seed, self.pose())
+        self._stats = {"steps": 0, "slip_sum": 0.0, "slip_max": 0.0, "max_roll": 0.0, "max_pitch": 0.0}
+        self._track_sq = np.zeros(2)
 
     def apply(self, command: np.ndarray) -> None:
-        left, right = robot.wheel_speeds(float(command[0]), float(command[1]))
-        self.data.ctrl[:] = [left, right]
+        self._command = np.asarray(command, dtype=float).copy()
+        self.data.ctrl[:] = robot.wheel_speeds(float(command[0]), float(command[1]))
 
     def advance(self, steps: int) -> np.ndarray:
-        poses = np.empty((steps, 3))
+        m, d = self.model, self.data
+        qpos = np.empty((steps, m.nq))
+        qvel = np.empty((steps, m.nv))
+        before = [int(d.warning[w].number) for w in _FATAL]
         for i in range(steps):
-            mujoco.mj_step(self.model, self.data)
-            yaw, pitch, roll = yaw_pitch_roll(self.data.qpos[3:7])
-            self.failure = self._check(pitch, roll)
-            if self.failure is not None:
-                return poses[:i]
-            poses[i] = self._unwrapped(yaw)
+            self._apply_push()
+            mujoco.mj_step(m, d)
+            qpos[i] = d.qpos
+            qvel[i] = d.qvel
+        n = steps
+        finite = np.all(np.isfinite(qpos), axis=1) & np.all(np.isfinite(qvel), axis=1)
+        if not finite.all():
+            n, self.failure = int(np.argmin(finite)), "non-finite state"
+        for w, count in zip(_FATAL, before, strict=True):
+            if d.warning[w].number > count and self.failure is None:
+                self.failure = f"physics warning {w.name}"
+        qpos, qvel = qpos[:n], qvel[:n]
+        angles = euler(qpos[:, 3:7])
+        tilted = np.flatnonzero(np.maximum(np.abs(angles[:, 1]), np.abs(angles[:, 2])) > TIP_LIMIT)
+        lifted = np.flatnonzero(qpos[:, 2] - self._rest_height > LIFT_LIMIT)
+        for index, reason in ((tilted, "tipped"), (lifted, "left the floor")):
+            if len(index) and (self.failure is None or index[0] < n):
+                n, self.failure = int(index[0]) + 1, reason
+        qpos, qvel, angles = qpos[:n], qvel[:n], angles[:n]
+        yaw = np.unwrap(np.concatenate([[self._yaw], angles[:, 0]]))[1:]
+        if len(yaw):
+            self._yaw = float(yaw[-1])
+        poses = np.column_stack([qpos[:, 0], qpos[:, 1], yaw])
+        self._record(qpos, qvel, angles)
+        self.sensor.record(poses)
         return poses
 
-    def pose(self) -> np.ndarray:
-        return self._unwrapped(yaw_pitch_roll(self.data.qpos[3:7])[0])
+    def _apply_push(self) -> None:
+        push, d = self._push, self.data
+        if push is None:
+            return
+        active = push.time <= d.time < push.time + push.duration
+        d.xfrc_applied[self._chassis, :2] = push.force if active else (0.0, 0.0)
 
-    def _unwrapped(self, yaw: float) -> np.ndarray:
-        # Unwrap: take the 2 pi branch nearest the last yaw (steps are far below pi apart).
-        self._yaw += float(np.angle(np.exp(1j * (yaw - self._yaw))))
-        return np.array([self.data.qpos[0], self.data.qpos[1], self._yaw])
+    def _record(self, qpos: np.ndarray, qvel: np.ndarray, angles: np.ndarray) -> None:
+        """Slip, tilt and command tracking over the steps just taken."""
+        if not len(qpos):
+            return
+        R = rotations(qpos[:, 3:7])
+        omega = np.einsum("nij,nj->ni", R, qvel[:, 3:6])  # free-joint angular velocity is body-local
+        heading = R[:, :, 0]
+        achieved = np.column_stack([np.einsum("ni,ni->n", qvel[:, :3], heading), omega[:, 2]])
+        self._track_sq += np.sum((achieved - self._command) ** 2, axis=0)
+        slip = np.zeros((len(qpos), 2))
+        for k in range(2):
+            lever = np.einsum("nij,j->ni", R, self._wheel_offsets[k])
+            centre_vel = qvel[:, :3] + np.cross(omega, lever)
+            spin = omega + qvel[:, 6 + k, None] * R[:, :, 1]
+            contact_vel = centre_vel + np.cross(spin, [0.0, 0.0, -self.radii[k]])
+            slip[:, k] = np.hypot(contact_vel[:, 0], contact_vel[:, 1])
+        s = self._stats
+        s["steps"] += len(qpos)
+        s["slip_sum"] += float(slip.sum()) / 2
+        s["slip_max"] = max(s["slip_max"], float(slip.max()))
+        s["max_pitch"] = max(s["max_pitch"], float(np.abs(angles[:, 1]).max()))
+        s["max_roll"] = max(s["max_roll"], float(np.abs(angles[:, 2]).max()))
+
+    def pose(self) -> np.ndarray:
+        yaw = float(euler(self.data.qpos[3:7])[0, 0])
+        return np.array([self.data.qpos[0], self.data.qpos[1], self._yaw + np.angle(np.exp(1j * (yaw - self._yaw)))])
 
     def measure(self) -> np.ndarray:
-        return self.pose()
+        return self.sensor.measure()
 
     def metrics(self) -> dict[str, object]:
-        return {"max_tilt": self._max_tilt, "physics_warnings": self._warnings()}
-
-    def _warnings(self) -> dict[str, int]:
+        s = self._stats
+        steps = max(s["steps"], 1)
         return {
-            mujoco.mjtWarning(i).name: int(self.data.warning[i].number)
-            for i in range(len(self.data.warning))
-            if self.data.warning[i].number
+            "wheel_slip": {"max": s["slip_max"], "mean": s["slip_sum"] / steps},
+            "max_roll": s["max_roll"],
+            "max_pitch": s["max_pitch"],
+            "tipped": self.failure == "tipped",
+            "physics_warnings": {
+                mujoco.mjtWarning(i).name: int(self.data.warning[i].number)
+                for i in range(len(self.data.warning))
+                if self.data.warning[i].number
+            },
+            "command_tracking_rms": np.sqrt(self._track_sq / steps).tolist(),
         }
-
-    def _check(self, pitch: float, roll: float) -> str | None:
-        for w in _FATAL:
-            if self.data.warning[w].number:
-                return f"physics warning {w.name}"
-        if not np.all(np.isfinite(self.data.qpos)):
-            return "non-finite state"
-        self._max_tilt = max(self._max_tilt, abs(pitch), abs(roll))
-        if self._max_tilt > TIP_LIMIT:
-            return "tipped"
-        if self.data.qpos[2] - self._rest_height > LIFT_LIMIT:
-            return "left the floor"
-        return None
