@@ -55,7 +55,7 @@ def build_spec(mismatch: MismatchConfig, timestep: float) -> mujoco.MjSpec:
         act.forcerange = [-limit, limit]
         if mismatch.actuation_delay > 0:
             act.delay = mismatch.actuation_delay
-            act.nsample = int(math.ceil(mismatch.actuation_delay / timestep)) + 2
+            act.nsample = math.ceil(mismatch.actuation_delay / timestep) + 2
     return spec
 
 
