@@ -59,7 +59,45 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", type=Path, default=Path("runs/reproduce"), help="output directory")
     rep.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     rep.set_defaults(func=_reproduce)
+    fid = sub.add_parser("fidelity", help="open-loop drift of the MuJoCo robot against the exact unicycle")
+    fid.add_argument("--out", type=Path, default=Path("runs/fidelity"), help="output directory")
+    fid.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="plant keys, e.g. --set plant.mismatch.track_width_scale=1.1",
+    )
+    fid.set_defaults(func=_fidelity)
     return parser
+
+
+def _fidelity(args: argparse.Namespace) -> int:
+    from nlmpc_mj.config_load import load_config
+    from nlmpc_mj.fidelity import TARGET_PERCENT, fidelity, fidelity_markdown, worst
+    from nlmpc_mj.outputs import metrics_json, prepare_output_dir, write_atomic
+
+    cfg = load_config("fidelity", ['plant.type="mujoco"', *args.overrides], text="")
+    out = prepare_output_dir(args.out)
+    drifts, (radius, track) = fidelity(cfg)
+    write_atomic(out / "fidelity.md", fidelity_markdown(drifts, (radius, track), "nlmpc-mj fidelity").encode())
+    rows = [
+        {
+            "sequence": d.name,
+            "position_percent": d.position_percent,
+            "heading_percent": d.heading_percent,
+            "position_drift": d.position_drift,
+            "heading_drift": d.heading_drift,
+        }
+        for d in drifts
+    ]
+    data = {"sequences": rows, "identified": {"wheel_radius": radius, "track_width": track}}
+    write_atomic(out / "fidelity.json", metrics_json(data))
+    pos, head = worst(drifts, "position_percent"), worst(drifts, "heading_percent")
+    print(f"worst drift: position {pos:.2f}%, heading {head:.2f}% (target <= {TARGET_PERCENT}%)")
+    print(f"identified wheel radius {radius:.5f} m, track width {track:.5f} m; wrote {out}/fidelity.md")
+    return 0
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-DEFAULT_EXPERIMENT = "paper/fig07_exponential"
+from nlmpc_mj.errors import ConfigError
+
+DEFAULT_EXPERIMENT = "mujoco/fig07_exponential"
 """What ``nlmpc-mj run`` runs with no argument."""
 
 
@@ -26,7 +28,8 @@ def list_experiments() -> dict[str, Path]:
 def resolve_experiment(name_or_path: str) -> Path:
     """A config path from a file path, an experiment name (``paper/fig07_exponential``) or a stem.
 
-    Unknown names are returned as paths, so that loading them reports 'file not found'.
+    Unknown names are returned as paths, so that loading them reports 'file not found'; a stem that
+    names several experiments raises ConfigError.
     """
     path = Path(name_or_path)
     if path.exists() or path.suffix == ".toml":
@@ -34,5 +37,7 @@ def resolve_experiment(name_or_path: str) -> Path:
     known = list_experiments()
     if name_or_path in known:
         return known[name_or_path]
-    by_stem = [p for n, p in known.items() if Path(n).name == name_or_path]
-    return by_stem[0] if len(by_stem) == 1 else path
+    by_stem = {n: p for n, p in known.items() if Path(n).name == name_or_path}
+    if len(by_stem) > 1:
+        raise ConfigError(name_or_path, "", f"ambiguous experiment name; use one of {', '.join(by_stem)}")
+    return next(iter(by_stem.values())) if by_stem else path

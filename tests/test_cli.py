@@ -23,13 +23,14 @@ def cli(*args, cwd):
     )
 
 
-def test_run_default_writes_metrics_trajectory_and_figure(tmp_path):
+def test_run_default_is_fig07_in_mujoco_and_writes_metrics_trajectory_and_figure(tmp_path):
     proc = cli("run", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    out = tmp_path / "runs" / "fig07_exponential"
+    out = tmp_path / "runs" / "mujoco_fig07_exponential"
     metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["config"]["plant"]["type"] == "mujoco"
     assert metrics["config"]["controller"]["weight_growth"] == 2.0
-    assert metrics["final_position_error"] < 0.01
+    assert metrics["final_position_error"] < 0.02
     assert metrics["steps"] == 50 and metrics["status"] == "completed"
     for key in (
         "integrated_error",
@@ -41,11 +42,24 @@ def test_run_default_writes_metrics_trajectory_and_figure(tmp_path):
         "max_abs_input",
         "input_bound_violations",
         "real_time_factor",
+        "wheel_slip",
+        "max_roll",
+        "max_pitch",
+        "tipped",
+        "physics_warnings",
+        "command_tracking_rms",
     ):
         assert key in metrics
     rows = list(csv.reader((out / "trajectory.csv").open()))
     assert rows[0] == TRAJECTORY_COLUMNS and len(rows) == 51
     assert (out / "figure.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_kinematic_run_trajectory_is_consistent_with_the_final_state(tmp_path):
+    proc = cli("run", "paper/fig07_exponential", "--out", "k", "--no-figure", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads((tmp_path / "k" / "metrics.json").read_text())
+    rows = list(csv.reader((tmp_path / "k" / "trajectory.csv").open()))
     # The last row's state advanced by its held input reproduces the final state (ideal plant).
     from nlmpc_mj import unicycle
 
@@ -116,7 +130,7 @@ def test_output_path_that_is_a_file(tmp_path, capsys):
 def test_list_names_every_experiment_file(capsys):
     assert main(["list"]) == 0
     listed = {line.split()[0] for line in capsys.readouterr().out.splitlines()}
-    on_disk = {f"paper/{p.stem}" for p in PAPER.glob("*.toml")}
+    on_disk = {f"{p.parent.name}/{p.stem}" for p in PAPER.parent.glob("*/*.toml")}
     assert on_disk <= listed
     assert set(list_experiments()) == listed
 

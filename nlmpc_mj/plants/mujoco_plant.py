@@ -72,6 +72,8 @@ class MujocoPlant:
         self.sensor = Sensor(mis.sensor_noise_std, mis.measurement_delay, self.timestep, cfg.seed, self.pose())
         self._stats = {"steps": 0, "slip_sum": 0.0, "slip_max": 0.0, "max_roll": 0.0, "max_pitch": 0.0}
         self._track_sq = np.zeros(2)
+        self.velocity_log: list[tuple[np.ndarray, np.ndarray]] | None = None
+        """Set to a list to collect (wheel speeds (N, 2) [rad/s], achieved [u, w] (N, 2)) per step."""
 
     def apply(self, command: np.ndarray) -> None:
         self._command = np.asarray(command, dtype=float).copy()
@@ -126,6 +128,8 @@ class MujocoPlant:
         heading = R[:, :, 0]
         achieved = np.column_stack([np.einsum("ni,ni->n", qvel[:, :3], heading), omega[:, 2]])
         self._track_sq += np.sum((achieved - self._command) ** 2, axis=0)
+        if self.velocity_log is not None:
+            self.velocity_log.append((qvel[:, 6:8].copy(), achieved))
         slip = np.zeros((len(qpos), 2))
         for k in range(2):
             lever = np.einsum("nij,j->ni", R, self._wheel_offsets[k])

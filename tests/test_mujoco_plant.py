@@ -1,0 +1,197 @@
+"""The MuJoCo plant: each mismatch key does what it says, failures end the run, closed loops work."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nlmpc_mj import load_config, robot, run_experiment
+from nlmpc_mj.plants.mujoco_plant import MujocoPlant
+
+MUJOCO = Path(__file__).resolve().parent.parent / "experiments" / "mujoco"
+
+
+def plant(*overrides, initial=(0.0, 0.0, 0.0), seed=0):
+    cfg = load_config(
+        "t.toml", ['plant.type="mujoco"', f"initial_state={list(initial)}", f"seed={seed}", *overrides], text=""
+    )
+    return MujocoPlant(cfg)
+
+
+def drive(p, u, w, seconds):
+    p.apply(np.array([u, w]))
+    return p.advance(round(seconds / p.timestep))
+
+
+def steady_rates(poses, h, last=1.0):
+    """Mean speed [m/s] and yaw rate [rad/s] over the last ``last`` seconds."""
+    n = int(last / h)
+    seg = poses[-n:]
+    dist = np.sum(np.hypot(*np.diff(seg[:, :2], axis=0).T))
+    return dist / ((n - 1) * h), (seg[-1, 2] - seg[0, 2]) / ((n - 1) * h)
+
+
+def test_track_width_scale_lowers_the_yaw_rate():
+    _, w0 = steady_rates(drive(plant(), 0.0, 1.0, 3.0), 0.002)
+    _, w1 = steady_rates(drive(plant("plant.mismatch.track_width_scale=1.2"), 0.0, 1.0, 3.0), 0.002)
+    assert w1 / w0 == pytest.approx(1 / 1.2, rel=0.02)
+
+
+def test_larger_wheels_raise_the_speed_by_their_scale():
+    v0, _ = steady_rates(drive(plant(), 0.3, 0.0, 3.0), 0.002)
+    big = plant("plant.mismatch.wheel_radius_left_scale=1.1", "plant.mismatch.wheel_radius_right_scale=1.1")
+    v1, _ = steady_rates(drive(big, 0.3, 0.0, 3.0), 0.002)
+    assert v1 / v0 == pytest.approx(1.1, rel=0.02)
+
+
+def test_a_larger_right_wheel_curves_left_at_the_kinematic_rate():
+    _, w = steady_rates(drive(plant("plant.mismatch.wheel_radius_right_scale=1.05"), 0.3, 0.0, 4.0), 0.002)
+    spin = 0.3 / robot.WHEEL_RADIUS  # both wheels commanded at this speed [rad/s]
+    expected = robot.WHEEL_RADIUS * spin * 0.05 / robot.TRACK_WIDTH  # (r_R - r_L) spin / b
+    assert w > 0
+    assert w == pytest.approx(expected, rel=0.1)
+
+
+def test_identified_geometry_recovers_a_track_width_mismatch():
+    from nlmpc_mj.fidelity import fidelity
+
+    cfg = load_config("t.toml", ['plant.type="mujoco"', "plant.mismatch.track_width_scale=1.1"], text="")
+    _, (radius, track) = fidelity(cfg)
+    assert radius == pytest.approx(robot.WHEEL_RADIUS, rel=0.01)
+    assert track == pytest.approx(1.1 * robot.TRACK_WIDTH, rel=0.01)
+
+
+def test_nominal_fidelity_within_two_percent():
+    from nlmpc_mj.fidelity import TARGET_PERCENT, fidelity, worst
+
+    drifts, (radius, track) = fidelity(load_config("t.toml", ['plant.type="mujoco"'], text=""))
+    assert worst(drifts, "position_percent") <= TARGET_PERCENT
+    assert worst(drifts, "heading_percent") <= TARGET_PERCENT
+    assert radius == pytest.approx(robot.WHEEL_RADIUS, rel=0.005)
+    assert track == pytest.approx(robot.TRACK_WIDTH, rel=0.005)
+
+
+def test_noise_is_reproducible_from_the_seed():
+    def measurements(seed):
+        p = plant("plant.mismatch.sensor_noise_std=[0.01, 0.01, 0.02]", seed=seed)
+        out = []
+        for _ in range(5):
+            drive(p, 0.2, 0.3, 0.1)
+            out.append(p.measure())
+        return np.array(out), p
+
+    a, pa = measurements(1)
+    b, _ = measurements(1)
+    c, _ = measurements(2)
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a, c)
+    errors = np.array([pa.measure() - pa.pose() for _ in range(2000)])
+    np.testing.assert_allclose(errors.std(axis=0), [0.01, 0.01, 0.02], rtol=0.1)
+
+
+def speed_time_constant(p, target=0.05):
+    """Time [s] for the chassis to reach 63% of a small speed step (no torque saturation)."""
+    poses = drive(p, target, 0.0, 1.0)
+    speed = np.hypot(*np.diff(poses[:, :2], axis=0).T) / p.timestep
+    return (np.argmax(speed >= 0.632 * target) + 1) * p.timestep
+
+
+def test_lower_kv_slows_the_velocity_loop():
+    t0 = speed_time_constant(plant())
+    t1 = speed_time_constant(plant("plant.mismatch.actuator_kv_scale=0.25"))
+    assert t1 / t0 == pytest.approx(4.0, rel=0.25)  # first-order loop: tau = I_eff / kv
+
+
+def test_torque_limit_sets_the_acceleration():
+    """Saturated torque: a = 2 tau / (r m_eff), m_eff = m + 2 I_wheel / r^2."""
+    for scale in (1.0, 2.0):
+        p = plant("plant.mismatch.wheel_torque_limit=0.05", f"plant.mismatch.chassis_mass_scale={scale}")
+        poses = drive(p, 1.0, 0.0, 0.3)
+        v = np.hypot(*np.diff(poses[:, :2], axis=0).T) / p.timestep
+        accel = (v[120] - v[20]) / (100 * p.timestep)
+        mass = robot.CHASSIS_MASS * scale + 2 * robot.WHEEL_MASS
+        m_eff = mass + 2 * p.model.body("left_wheel").inertia[1] / robot.WHEEL_RADIUS**2
+        assert accel == pytest.approx(2 * 0.05 / (robot.WHEEL_RADIUS * m_eff), rel=0.05)
+
+
+def test_com_offset_moves_the_centre_of_mass():
+    p0, p1 = plant(), plant("plant.mismatch.com_offset=[0.02, -0.01]")
+    np.testing.assert_allclose(p1.model.body("chassis").ipos[:2] - p0.model.body("chassis").ipos[:2], [0.02, -0.01])
+
+
+def test_low_wheel_friction_slips():
+    nominal = plant()
+    icy = plant("plant.mismatch.wheel_friction=[0.05, 0.0, 0.0]")
+    for p in (nominal, icy):
+        drive(p, 2.0, 0.0, 0.5)
+    assert icy.metrics()["wheel_slip"]["max"] > 10 * nominal.metrics()["wheel_slip"]["max"]
+
+
+def test_floor_slope_makes_the_velocity_loop_creep_downhill():
+    """Holding against the slope needs m g sin(a) r / 2 per wheel; a P loop gives it with a speed
+    error tau / kv, so the robot creeps at m g sin(a) r^2 / (2 kv). Too little torque: it rolls away."""
+    held = drive(plant("plant.mismatch.floor_slope=10.0"), 0.0, 0.0, 1.0)
+    creep = (held[-1, 0] - held[-251, 0]) / 0.5
+    mass = robot.CHASSIS_MASS + 2 * robot.WHEEL_MASS
+    expected = mass * 9.81 * np.sin(np.radians(10.0)) * robot.WHEEL_RADIUS**2 / (2 * robot.WHEEL_KV)
+    assert creep == pytest.approx(expected, rel=0.05)
+    weak = drive(plant("plant.mismatch.floor_slope=10.0", "plant.mismatch.wheel_torque_limit=0.01"), 0.0, 0.0, 1.0)
+    assert weak[-1, 0] > 10 * held[-1, 0]  # downhill is +x
+
+
+def test_measurement_delay_returns_the_old_pose():
+    p = plant("plant.mismatch.measurement_delay=0.05")
+    poses = drive(p, 0.5, 0.0, 0.5)
+    np.testing.assert_allclose(p.measure(), poses[-1 - 25])
+
+
+def test_actuation_delay_uses_mujocos_actuator_delay():
+    p = plant("plant.mismatch.actuation_delay=0.04")
+    assert p.model.actuator_delay[0] == pytest.approx(0.04)
+    p.apply(np.array([0.3, 0.0]))
+    speeds = []
+    for _ in range(40):
+        p.advance(1)
+        speeds.append(p.data.qvel[6])
+    assert max(abs(s) for s in speeds[:18]) < 0.05 and speeds[-1] > 1.0
+
+
+def test_push_displaces_the_robot_and_an_absurd_one_ends_the_run_as_failed():
+    # Sideways, friction holds it (5 N < mu N = 11 N); forwards, 20 N beats the 8.6 N the wheels can hold.
+    side = drive(plant("plant.mismatch.push={time=0.1, force=[0.0, 5.0], duration=0.2}"), 0.0, 0.0, 1.0)
+    ahead = drive(plant("plant.mismatch.push={time=0.1, force=[20.0, 0.0], duration=0.2}"), 0.0, 0.0, 1.0)
+    assert abs(side[-1, 1]) < 1e-3
+    assert ahead[-1, 0] > 0.01
+    r = run_experiment(
+        load_config(
+            "t.toml",
+            ['plant.type="mujoco"', "plant.mismatch.push={time=1.0, force=[0.0, 5000.0], duration=0.5}"],
+            text="",
+        )
+    )
+    assert r.metrics["status"] == "failed"
+    assert r.metrics["failure_reason"] in ("tipped", "left the floor") or r.metrics["failure_reason"].startswith(
+        "physics"
+    )
+    assert r.times[-1] < 2.0 and np.all(np.isfinite(r.poses))
+
+
+def test_circle_tracking_for_two_and_a_half_laps():
+    """Yaw unwrapping: 25 s on the circle, within 0.03 m of it after the transient."""
+    r = run_experiment(load_config(MUJOCO / "fig11_tracking_exponential.toml"))
+    assert r.metrics["status"] == "completed"
+    late = r.times > 15.0
+    err = np.hypot(*(r.poses[late, :2] - r.refs[late, :2]).T)
+    assert err.max() < 0.03
+    assert r.poses[-1, 2] == pytest.approx(2.5 * 2 * np.pi, abs=0.05)  # 2.5 laps, heading unwrapped
+
+
+def test_computation_delay_holds_the_previous_input(paper_config):
+    r = run_experiment(paper_config("fig07_exponential", "plant.mismatch.computation_delay=0.1", "duration=1.0"))
+    # The plant starts at rest with zero command; the first input arrives after 0.1 s.
+    early = r.times <= 0.1 + 1e-9
+    np.testing.assert_allclose(r.poses[early], [[-0.5, 0.5, 1.0]] * int(early.sum()))
+    assert not np.allclose(r.poses[r.times > 0.15][0], [-0.5, 0.5, 1.0])
+    measured = run_experiment(paper_config("fig07_exponential", 'plant.mismatch.computation_delay="measured"'))
+    assert measured.metrics["computation_overruns"] == 0
+    assert measured.metrics["final_position_error"] < 0.02
