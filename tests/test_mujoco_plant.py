@@ -195,3 +195,18 @@ def test_computation_delay_holds_the_previous_input(paper_config):
     measured = run_experiment(paper_config("fig07_exponential", 'plant.mismatch.computation_delay="measured"'))
     assert measured.metrics["computation_overruns"] == 0
     assert measured.metrics["final_position_error"] < 0.02
+
+
+def test_rotations_and_euler_angles_match_mujoco():
+    import mujoco
+
+    from nlmpc_mj.plants.mujoco_plant import euler, rotations
+
+    quats = np.random.default_rng(0).normal(size=(20, 4))
+    quats /= np.linalg.norm(quats, axis=1)[:, None]
+    for q, R in zip(quats, rotations(quats), strict=True):
+        expected = np.zeros(9)
+        mujoco.mju_quat2Mat(expected, q)
+        np.testing.assert_allclose(R, expected.reshape(3, 3), atol=1e-12)
+    yaw = np.pi / 3
+    np.testing.assert_allclose(euler(np.array([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)])), [[yaw, 0, 0]], atol=1e-12)

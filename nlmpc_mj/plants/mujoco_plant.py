@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+from mujoco import rollout
 
 from nlmpc_mj import robot
 from nlmpc_mj.config import ExperimentConfig
@@ -19,6 +20,9 @@ TIP_LIMIT = 0.5
 """Roll or pitch in [rad] beyond which the robot counts as tipped."""
 LIFT_LIMIT = 0.02
 """Chassis height above its resting height in [m] beyond which the robot has left the floor."""
+_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS  # time, qpos, qvel, ... in that order
+ROLLOUT_MIN_STEPS = 10
+"""Hold intervals at least this long are stepped by mujoco.rollout rather than a Python loop."""
 _FATAL = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
 
 
@@ -31,6 +35,17 @@ def euler(quats: np.ndarray) -> np.ndarray:
     return np.stack([yaw, pitch, roll], -1)
 
 
+def euler_from_rotations(R: np.ndarray) -> np.ndarray:
+    """Z-Y-X Euler angles [yaw, pitch, roll] in [rad] of rotation matrices (N, 3, 3)."""
+    return np.column_stack(
+        [
+            np.arctan2(R[:, 1, 0], R[:, 0, 0]),
+            -np.arcsin(np.clip(R[:, 2, 0], -1.0, 1.0)),
+            np.arctan2(R[:, 2, 1], R[:, 2, 2]),
+        ]
+    )
+
+
 def rotations(quats: np.ndarray) -> np.ndarray:
     """Rotation matrices (N, 3, 3) of unit quaternions [w, x, y, z]."""
     w, x, y, z = np.moveaxis(np.atleast_2d(quats), -1, 0)
@@ -41,6 +56,17 @@ def rotations(quats: np.ndarray) -> np.ndarray:
             np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
         ],
         -2,
+    )
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (N, 3) arrays (np.cross is slow on short arrays)."""
+    return np.column_stack(
+        [
+            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
+        ]
     )
 
 
@@ -72,6 +98,7 @@ class MujocoPlant:
         self.sensor = Sensor(mis.sensor_noise_std, mis.measurement_delay, self.timestep, cfg.seed, self.pose())
         self._stats = {"steps": 0, "slip_sum": 0.0, "slip_max": 0.0, "max_roll": 0.0, "max_pitch": 0.0}
         self._track_sq = np.zeros(2)
+        self._state = np.empty(mujoco.mj_stateSize(self.model, _SPEC))
         self.velocity_log: list[tuple[np.ndarray, np.ndarray]] | None = None
         """Set to a list to collect (wheel speeds (N, 2) [rad/s], achieved [u, w] (N, 2)) per step."""
 
@@ -84,11 +111,27 @@ class MujocoPlant:
         qpos = np.empty((steps, m.nq))
         qvel = np.empty((steps, m.nv))
         before = [int(d.warning[w].number) for w in _FATAL]
-        for i in range(steps):
-            self._apply_push()
-            mujoco.mj_step(m, d)
-            qpos[i] = d.qpos
-            qvel[i] = d.qvel
+        step = mujoco.mj_step
+        if self._push is None and steps >= ROLLOUT_MIN_STEPS:
+            # The hot path: MuJoCo's rollout steps ``d`` in C (same result as mj_step, d ends at the
+            # last state) and returns every intermediate state.
+            mujoco.mj_getState(m, d, self._state, _SPEC)
+            states, _ = rollout.rollout(
+                m, d, self._state, np.broadcast_to(d.ctrl, (steps, m.nu)), initial_warmstart=d.qacc_warmstart
+            )
+            qpos[:] = states[0, :, 1 : 1 + m.nq]
+            qvel[:] = states[0, :, 1 + m.nq : 1 + m.nq + m.nv]
+        elif self._push is None:
+            for i in range(steps):
+                step(m, d)
+                qpos[i] = d.qpos
+                qvel[i] = d.qvel
+        else:
+            for i in range(steps):
+                self._apply_push()
+                step(m, d)
+                qpos[i] = d.qpos
+                qvel[i] = d.qvel
         n = steps
         finite = np.all(np.isfinite(qpos), axis=1) & np.all(np.isfinite(qvel), axis=1)
         if not finite.all():
@@ -97,18 +140,19 @@ class MujocoPlant:
             if d.warning[w].number > count and self.failure is None:
                 self.failure = f"physics warning {w.name}"
         qpos, qvel = qpos[:n], qvel[:n]
-        angles = euler(qpos[:, 3:7])
+        R = rotations(qpos[:, 3:7])
+        angles = euler_from_rotations(R)
         tilted = np.flatnonzero(np.maximum(np.abs(angles[:, 1]), np.abs(angles[:, 2])) > TIP_LIMIT)
         lifted = np.flatnonzero(qpos[:, 2] - self._rest_height > LIFT_LIMIT)
         for index, reason in ((tilted, "tipped"), (lifted, "left the floor")):
             if len(index) and (self.failure is None or index[0] < n):
                 n, self.failure = int(index[0]) + 1, reason
-        qpos, qvel, angles = qpos[:n], qvel[:n], angles[:n]
+        qpos, qvel, angles, R = qpos[:n], qvel[:n], angles[:n], R[:n]
         yaw = np.unwrap(np.concatenate([[self._yaw], angles[:, 0]]))[1:]
         if len(yaw):
             self._yaw = float(yaw[-1])
         poses = np.column_stack([qpos[:, 0], qpos[:, 1], yaw])
-        self._record(qpos, qvel, angles)
+        self._record(qpos, qvel, angles, R)
         self.sensor.record(poses)
         return poses
 
@@ -119,12 +163,11 @@ class MujocoPlant:
         active = push.time <= d.time < push.time + push.duration
         d.xfrc_applied[self._chassis, :2] = push.force if active else (0.0, 0.0)
 
-    def _record(self, qpos: np.ndarray, qvel: np.ndarray, angles: np.ndarray) -> None:
-        """Slip, tilt and command tracking over the steps just taken."""
+    def _record(self, qpos: np.ndarray, qvel: np.ndarray, angles: np.ndarray, R: np.ndarray) -> None:
+        """Slip, tilt and command tracking over the steps just taken (R: chassis rotations)."""
         if not len(qpos):
             return
-        R = rotations(qpos[:, 3:7])
-        omega = np.einsum("nij,nj->ni", R, qvel[:, 3:6])  # free-joint angular velocity is body-local
+        omega = (R @ qvel[:, 3:6, None])[:, :, 0]  # free-joint angular velocity is body-local
         heading = R[:, :, 0]
         achieved = np.column_stack([np.einsum("ni,ni->n", qvel[:, :3], heading), omega[:, 2]])
         self._track_sq += np.sum((achieved - self._command) ** 2, axis=0)
@@ -132,11 +175,12 @@ class MujocoPlant:
             self.velocity_log.append((qvel[:, 6:8].copy(), achieved))
         slip = np.zeros((len(qpos), 2))
         for k in range(2):
-            lever = np.einsum("nij,j->ni", R, self._wheel_offsets[k])
-            centre_vel = qvel[:, :3] + np.cross(omega, lever)
+            lever = R @ self._wheel_offsets[k]
+            centre_vel = qvel[:, :3] + _cross(omega, lever)
             spin = omega + qvel[:, 6 + k, None] * R[:, :, 1]
-            contact_vel = centre_vel + np.cross(spin, [0.0, 0.0, -self.radii[k]])
-            slip[:, k] = np.hypot(contact_vel[:, 0], contact_vel[:, 1])
+            # contact point at -r z from the centre: spin x (-r z) = r [-spin_y, spin_x, 0]
+            r = self.radii[k]
+            slip[:, k] = np.hypot(centre_vel[:, 0] - r * spin[:, 1], centre_vel[:, 1] + r * spin[:, 0])
         s = self._stats
         s["steps"] += len(qpos)
         s["slip_sum"] += float(slip.sum()) / 2
