@@ -210,3 +210,16 @@ def test_rotations_and_euler_angles_match_mujoco():
         np.testing.assert_allclose(R, expected.reshape(3, 3), atol=1e-12)
     yaw = np.pi / 3
     np.testing.assert_allclose(euler(np.array([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)])), [[yaw, 0, 0]], atol=1e-12)
+
+
+def test_a_noisy_run_is_reproduced_by_its_seed_and_changed_by_another():
+    def run(seed):
+        cfg = load_config(
+            MUJOCO / "fig07_exponential.toml",
+            ["plant.mismatch.sensor_noise_std=[0.005, 0.005, 0.01]", f"seed={seed}", "duration=3.0"],
+        )
+        return run_experiment(cfg).metrics
+
+    a, b, c = run(3), run(3), run(4)
+    assert a["integrated_error"] == b["integrated_error"] and a["final_state"] == b["final_state"]
+    assert a["integrated_error"] != c["integrated_error"]
