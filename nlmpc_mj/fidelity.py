@@ -85,6 +85,7 @@ def run_sequence(cfg: ExperimentConfig, name: str, segments: list[Segment], log:
     pose = np.zeros(3)
     for command in commands:
         pose = unicycle.exact_step(pose, command, h)
+    plant.flush()  # completes the velocity log
     final = plant.pose()
     length = float(np.abs(commands[:, 0]).sum() * h)
     rotation = float(np.abs(commands[:, 1]).sum() * h)

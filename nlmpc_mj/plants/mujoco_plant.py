@@ -21,6 +21,8 @@ TIP_LIMIT = 0.5
 LIFT_LIMIT = 0.02
 """Chassis height above its resting height in [m] beyond which the robot has left the floor."""
 _SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS  # time, qpos, qvel, ... in that order
+FLUSH_ROWS = 2500
+"""Steps buffered before slip, tilt and tracking statistics are computed (bounded memory)."""
 ROLLOUT_MIN_STEPS = 10
 """Hold intervals at least this long are stepped by mujoco.rollout rather than a Python loop."""
 _FATAL = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
@@ -99,6 +101,8 @@ class MujocoPlant:
         self._stats = {"steps": 0, "slip_sum": 0.0, "slip_max": 0.0, "max_roll": 0.0, "max_pitch": 0.0}
         self._track_sq = np.zeros(2)
         self._state = np.empty(mujoco.mj_stateSize(self.model, _SPEC))
+        self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._pending_rows = 0
         self.velocity_log: list[tuple[np.ndarray, np.ndarray]] | None = None
         """Set to a list to collect (wheel speeds (N, 2) [rad/s], achieved [u, w] (N, 2)) per step."""
 
@@ -140,19 +144,21 @@ class MujocoPlant:
             if d.warning[w].number > count and self.failure is None:
                 self.failure = f"physics warning {w.name}"
         qpos, qvel = qpos[:n], qvel[:n]
-        R = rotations(qpos[:, 3:7])
-        angles = euler_from_rotations(R)
+        angles = euler(qpos[:, 3:7])
         tilted = np.flatnonzero(np.maximum(np.abs(angles[:, 1]), np.abs(angles[:, 2])) > TIP_LIMIT)
         lifted = np.flatnonzero(qpos[:, 2] - self._rest_height > LIFT_LIMIT)
         for index, reason in ((tilted, "tipped"), (lifted, "left the floor")):
             if len(index) and (self.failure is None or index[0] < n):
                 n, self.failure = int(index[0]) + 1, reason
-        qpos, qvel, angles, R = qpos[:n], qvel[:n], angles[:n], R[:n]
+        qpos, qvel, angles = qpos[:n], qvel[:n], angles[:n]
         yaw = np.unwrap(np.concatenate([[self._yaw], angles[:, 0]]))[1:]
         if len(yaw):
             self._yaw = float(yaw[-1])
         poses = np.column_stack([qpos[:, 0], qpos[:, 1], yaw])
-        self._record(qpos, qvel, angles, R)
+        self._pending.append((qpos, qvel, self._command))
+        self._pending_rows += len(qpos)
+        if self._pending_rows >= FLUSH_ROWS:
+            self.flush()
         self.sensor.record(poses)
         return poses
 
@@ -163,14 +169,23 @@ class MujocoPlant:
         active = push.time <= d.time < push.time + push.duration
         d.xfrc_applied[self._chassis, :2] = push.force if active else (0.0, 0.0)
 
-    def _record(self, qpos: np.ndarray, qvel: np.ndarray, angles: np.ndarray, R: np.ndarray) -> None:
-        """Slip, tilt and command tracking over the steps just taken (R: chassis rotations)."""
-        if not len(qpos):
+    def flush(self) -> None:
+        """Fold the buffered steps into the slip, tilt and tracking statistics (one vectorised pass)."""
+        if not self._pending_rows:
             return
+        qpos = np.concatenate([q for q, _, _ in self._pending])
+        qvel = np.concatenate([v for _, v, _ in self._pending])
+        commands = np.concatenate([np.broadcast_to(c, (len(q), 2)) for q, _, c in self._pending])
+        self._pending, self._pending_rows = [], 0
+        R = rotations(qpos[:, 3:7])
+        self._record(qpos, qvel, euler_from_rotations(R), R, commands)
+
+    def _record(self, qpos: np.ndarray, qvel: np.ndarray, angles: np.ndarray, R: np.ndarray, commands) -> None:
+        """Slip, tilt and command tracking over buffered steps (R: chassis rotations, commands (N, 2))."""
         omega = (R @ qvel[:, 3:6, None])[:, :, 0]  # free-joint angular velocity is body-local
         heading = R[:, :, 0]
         achieved = np.column_stack([np.einsum("ni,ni->n", qvel[:, :3], heading), omega[:, 2]])
-        self._track_sq += np.sum((achieved - self._command) ** 2, axis=0)
+        self._track_sq += np.sum((achieved - commands) ** 2, axis=0)
         if self.velocity_log is not None:
             self.velocity_log.append((qvel[:, 6:8].copy(), achieved))
         slip = np.zeros((len(qpos), 2))
@@ -196,6 +211,7 @@ class MujocoPlant:
         return self.sensor.measure()
 
     def metrics(self) -> dict[str, object]:
+        self.flush()
         s = self._stats
         steps = max(s["steps"], 1)
         return {
