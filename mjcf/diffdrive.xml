@@ -39,6 +39,7 @@
       <geom name="chassis_collision" class="collision" type="box" size="0.1 0.08 0.025" pos="-0.04 0 0.005" contype="0" conaffinity="0"/>
       <geom name="heading_visual" class="visual" type="box" size="0.03 0.01 0.003" pos="0.03 0 0.032" rgba="1 0.6 0.1 1"/>
       <geom name="castor_collision" class="castor" pos="-0.1 0 -0.0175" material="hub"/>
+      <geom name="castor_visual" class="visual" type="sphere" size="0.0175" pos="-0.1 0 -0.0175" material="hub"/>
       <body name="left_wheel" pos="0 0.075 0">
         <joint name="left_wheel" class="wheel"/>
         <inertial pos="0 0 0" mass="0.1" diaginertia="0.0000340 0.0000613 0.0000340"/>

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
 from pathlib import Path
 
@@ -50,7 +52,29 @@ def _parser() -> argparse.ArgumentParser:
         help="override a config key with a TOML literal, e.g. --set controller.weight_growth=1.0",
     )
     run.add_argument("--no-figure", action="store_true", help="skip figure.png")
+    rec = run.add_argument_group("recording (Rerun)")
+    rec.add_argument("--no-rrd", action="store_true", help="do not write DIR/recording.rrd")
+    rec.add_argument("--save", type=Path, metavar="FILE.rrd", help="write the recording here instead")
+    rec.add_argument("--spawn", action="store_true", help="stream to a newly started Rerun viewer")
+    rec.add_argument(
+        "--connect",
+        nargs="?",
+        const="rerun+http://127.0.0.1:9876/proxy",
+        metavar="URL",
+        help="stream to a running viewer (default rerun+http://127.0.0.1:9876/proxy)",
+    )
+    rec.add_argument(
+        "--display-rate",
+        type=float,
+        default=30.0,
+        metavar="HZ",
+        help="rate of 3D poses and plant series, in Hz of simulated time (default 30)",
+    )
     run.set_defaults(func=_run)
+
+    view = sub.add_parser("view", help="open a recording (DIR or FILE.rrd) in the Rerun viewer")
+    view.add_argument("path", help="a run directory (its recording.rrd) or an .rrd file")
+    view.set_defaults(func=_view)
 
     lst = sub.add_parser("list", help="list the shipped experiments")
     lst.set_defaults(func=_list)
@@ -103,11 +127,24 @@ def _fidelity(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from nlmpc_mj.config_load import load_config
     from nlmpc_mj.loop import run_experiment
-    from nlmpc_mj.outputs import prepare_output_dir, write_outputs
+    from nlmpc_mj.outputs import prepare_output_dir, prepare_output_file, write_outputs
 
     cfg = load_config(resolve_experiment(args.config), args.overrides)
     out = prepare_output_dir(args.out if args.out is not None else Path("runs") / cfg.name)
-    result = run_experiment(cfg)
+    logger = None
+    if not args.no_rrd or args.spawn or args.connect:
+        from nlmpc_mj.loggers.rerun_logger import RerunLogger, Sink
+
+        if args.spawn:
+            sink = Sink(spawn=True)
+        elif args.connect:
+            sink = Sink(connect=args.connect)
+        else:
+            sink = Sink(save=prepare_output_file(args.save if args.save is not None else out / "recording.rrd"))
+        out.mkdir(parents=True, exist_ok=True)
+        logger = RerunLogger(sink, display_rate=args.display_rate)
+    with _sigterm_as_interrupt():
+        result = run_experiment(cfg, logger)
     write_outputs(result, out, figure=not args.no_figure)
     m = result.metrics
     print(
@@ -115,8 +152,37 @@ def _run(args: argparse.Namespace) -> int:
         f"{m['final_position_error']:.2e} m, heading error {m['final_heading_error']:.2e} rad, "
         f"solver failures {m['solver_failures']}, real-time factor {m['real_time_factor']:.1f}"
     )
+    if m["failure_reason"]:
+        print(f"ended early: {m['failure_reason']}")
     print(f"wrote {out}/")
-    return 0 if m["status"] == "completed" else 1
+    return {"completed": 0, "interrupted": 130}.get(str(m["status"]), 1)
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM ends a run like Ctrl-C does: the loop stops, and outputs and recording are completed."""
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _view(args: argparse.Namespace) -> int:
+    import shutil
+    import subprocess
+
+    path = Path(args.path)
+    if path.is_dir():
+        path = path / "recording.rrd"
+    if not path.is_file():
+        raise OutputError(f"{path}: no such recording")
+    exe = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
+    return subprocess.call([exe, str(path)])
 
 
 def _list(args: argparse.Namespace) -> int:

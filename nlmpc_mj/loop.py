@@ -47,9 +47,9 @@ def simulate(
     status, reason = "completed", None
     delay = cfg.plant.mismatch.computation_delay
     overruns = 0
-    logger.begin(cfg, reference)
     start = time.perf_counter()
     try:
+        logger.begin(cfg, reference, plant)
         for k in range(samples):
             t = k * every * h
             measured = plant.measure()
@@ -75,14 +75,17 @@ def simulate(
             step_times = t + h * np.arange(1, len(stepped) + 1)
             times.append(step_times)
             poses.append(stepped)
-            logger.poses(step_times, stepped)
+            logger.interval(step_times, stepped, plant)
             if plant.failure is not None:
                 status, reason = "failed", plant.failure
                 logger.event(float(step_times[-1]) if len(step_times) else t, "error", f"plant failed: {reason}")
                 break
-    except KeyboardInterrupt:
-        status, reason = "interrupted", "interrupted by the user"
-        raise
+    except KeyboardInterrupt:  # SIGINT, or SIGTERM turned into it by the CLI: keep what was done
+        status, reason = "interrupted", "interrupted (SIGINT or SIGTERM)"
+        logger.event(control.t[-1] if control.t else 0.0, "warn", "run interrupted")
+    except Exception as exc:  # a bug or an unexpected library error: end the run, keep its record
+        status, reason = "error", f"{type(exc).__name__}: {exc}"
+        logger.event(control.t[-1] if control.t else 0.0, "critical", f"run ended by an error: {reason}")
     finally:
         wall = time.perf_counter() - start
         all_times = np.concatenate(times)

@@ -36,6 +36,17 @@ def prepare_output_dir(path: Path) -> Path:
     return path
 
 
+def prepare_output_file(path: Path) -> Path:
+    """Check that the file ``path`` can be written (its folder exists or can be made); raise OutputError if not."""
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"{path}: is a directory")
+    prepare_output_dir(path.parent)
+    if path.exists() and not os.access(path, os.W_OK):
+        raise OutputError(f"{path}: not writable")
+    return path
+
+
 def write_atomic(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file and a rename: never half-written."""
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -43,10 +54,17 @@ def write_atomic(path: Path, data: bytes) -> None:
     try:
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual permissions
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def metrics_json(metrics: dict[str, object]) -> bytes:

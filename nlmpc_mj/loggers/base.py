@@ -8,13 +8,14 @@ import numpy as np
 
 from nlmpc_mj.config import ExperimentConfig
 from nlmpc_mj.controllers.base import SolveRecord
+from nlmpc_mj.plants.base import Plant
 from nlmpc_mj.references import Reference
 
 
 class Logger(Protocol):
     """Receives a run as it happens."""
 
-    def begin(self, cfg: ExperimentConfig, reference: Reference) -> None:
+    def begin(self, cfg: ExperimentConfig, reference: Reference, plant: Plant) -> None:
         """Called once before the first step."""
         ...
 
@@ -24,8 +25,11 @@ class Logger(Protocol):
         """Called at every control sample ``t`` [s] with the command applied from then on."""
         ...
 
-    def poses(self, times: np.ndarray, poses: np.ndarray) -> None:
-        """Called after each hold interval with the plant-rate true poses."""
+    def interval(self, times: np.ndarray, poses: np.ndarray, plant: Plant) -> None:
+        """Called after each hold interval with its plant-rate times [s] and true poses (k, 3).
+
+        A logger that wants more (wheel speeds, slip, body poses) asks ``plant.telemetry``.
+        """
         ...
 
     def event(self, t: float, level: str, text: str) -> None:
@@ -40,13 +44,13 @@ class Logger(Protocol):
 class NullLogger:
     """Records nothing."""
 
-    def begin(self, cfg: ExperimentConfig, reference: Reference) -> None:
+    def begin(self, cfg: ExperimentConfig, reference: Reference, plant: Plant) -> None:
         pass
 
     def control(self, t, pose, command, ref, record) -> None:
         pass
 
-    def poses(self, times: np.ndarray, poses: np.ndarray) -> None:
+    def interval(self, times: np.ndarray, poses: np.ndarray, plant: Plant) -> None:
         pass
 
     def event(self, t: float, level: str, text: str) -> None:

@@ -37,6 +37,10 @@ class Plant(Protocol):
         """The pose the controller sees now (may differ from the true pose)."""
         ...
 
+    def telemetry(self, stride: int) -> dict[str, np.ndarray]:
+        """Every ``stride``-th step of the last advance(), for loggers (keys are plant-specific)."""
+        ...
+
     def metrics(self) -> dict[str, object]:
         """Plant-specific metrics for metrics.json (empty for the ideal plant)."""
         ...

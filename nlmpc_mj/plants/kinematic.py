@@ -22,6 +22,7 @@ class KinematicPlant:
         self.failure: str | None = None
         self._pose = np.array(cfg.initial_state, dtype=float)
         self._command = np.zeros(2)
+        self._last_steps = 0
         self.sensor = Sensor(mis.sensor_noise_std, mis.measurement_delay, self.timestep, cfg.seed, self._pose)
 
     def apply(self, command: np.ndarray) -> None:
@@ -36,10 +37,16 @@ class KinematicPlant:
         if not np.all(np.isfinite(poses)):
             self.failure = "non-finite state"
             poses = poses[: np.argmin(np.all(np.isfinite(poses), axis=1))]
+        self._last_steps = len(poses)
         if len(poses):
             self._pose = poses[-1].copy()
         self.sensor.record(poses)
         return poses
+
+    def telemetry(self, stride: int) -> dict[str, np.ndarray]:
+        """The ideal plant achieves its command exactly: "index" and "achieved" [u, w] per stride."""
+        index = np.arange(stride - 1, self._last_steps, stride)
+        return {"index": index, "achieved": np.tile(self._command, (len(index), 1))}
 
     def pose(self) -> np.ndarray:
         return self._pose.copy()

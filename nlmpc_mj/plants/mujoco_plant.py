@@ -103,6 +103,8 @@ class MujocoPlant:
         self._state = np.empty(mujoco.mj_stateSize(self.model, _SPEC))
         self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._pending_rows = 0
+        self._scratch = mujoco.MjData(self.model)
+        self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.velocity_log: list[tuple[np.ndarray, np.ndarray]] | None = None
         """Set to a list to collect (wheel speeds (N, 2) [rad/s], achieved [u, w] (N, 2)) per step."""
 
@@ -155,7 +157,8 @@ class MujocoPlant:
         if len(yaw):
             self._yaw = float(yaw[-1])
         poses = np.column_stack([qpos[:, 0], qpos[:, 1], yaw])
-        self._pending.append((qpos, qvel, self._command))
+        self._last = (qpos, qvel, self._command)
+        self._pending.append(self._last)
         self._pending_rows += len(qpos)
         if self._pending_rows >= FLUSH_ROWS:
             self.flush()
@@ -180,14 +183,11 @@ class MujocoPlant:
         R = rotations(qpos[:, 3:7])
         self._record(qpos, qvel, euler_from_rotations(R), R, commands)
 
-    def _record(self, qpos: np.ndarray, qvel: np.ndarray, angles: np.ndarray, R: np.ndarray, commands) -> None:
-        """Slip, tilt and command tracking over buffered steps (R: chassis rotations, commands (N, 2))."""
+    def _step_quantities(self, qpos: np.ndarray, qvel: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Achieved [u, w] (N, 2) and the wheels' contact-point slip speeds (N, 2) in [m/s]."""
         omega = (R @ qvel[:, 3:6, None])[:, :, 0]  # free-joint angular velocity is body-local
         heading = R[:, :, 0]
         achieved = np.column_stack([np.einsum("ni,ni->n", qvel[:, :3], heading), omega[:, 2]])
-        self._track_sq += np.sum((achieved - commands) ** 2, axis=0)
-        if self.velocity_log is not None:
-            self.velocity_log.append((qvel[:, 6:8].copy(), achieved))
         slip = np.zeros((len(qpos), 2))
         for k in range(2):
             lever = R @ self._wheel_offsets[k]
@@ -196,12 +196,54 @@ class MujocoPlant:
             # contact point at -r z from the centre: spin x (-r z) = r [-spin_y, spin_x, 0]
             r = self.radii[k]
             slip[:, k] = np.hypot(centre_vel[:, 0] - r * spin[:, 1], centre_vel[:, 1] + r * spin[:, 0])
+        return achieved, slip
+
+    def _record(self, qpos: np.ndarray, qvel: np.ndarray, angles: np.ndarray, R: np.ndarray, commands) -> None:
+        """Slip, tilt and command tracking over buffered steps (R: chassis rotations, commands (N, 2))."""
+        achieved, slip = self._step_quantities(qpos, qvel, R)
+        self._track_sq += np.sum((achieved - commands) ** 2, axis=0)
+        if self.velocity_log is not None:
+            self.velocity_log.append((qvel[:, 6:8].copy(), achieved))
         s = self._stats
         s["steps"] += len(qpos)
         s["slip_sum"] += float(slip.sum()) / 2
         s["slip_max"] = max(s["slip_max"], float(slip.max()))
         s["max_pitch"] = max(s["max_pitch"], float(np.abs(angles[:, 1]).max()))
         s["max_roll"] = max(s["max_roll"], float(np.abs(angles[:, 2]).max()))
+
+    def telemetry(self, stride: int) -> dict[str, np.ndarray]:
+        """Every ``stride``-th step of the last advance(): for loggers, computed only when asked.
+
+        Returns arrays keyed "index" (step offsets within the interval, 0-based), "achieved" [u, w],
+        "wheel_target" and "wheel_speed" [rad/s] (left, right), "slip" [m/s] (left, right), "roll",
+        "pitch" [rad], "body_pos" (k, nbody, 3) and "body_quat" (k, nbody, 4, w x y z).
+        """
+        if self._last is None:
+            return {}
+        qpos, qvel, command = self._last
+        index = np.arange(stride - 1, len(qpos), stride)
+        qpos, qvel = qpos[index], qvel[index]
+        R = rotations(qpos[:, 3:7])
+        angles = euler_from_rotations(R)
+        achieved, slip = self._step_quantities(qpos, qvel, R)
+        body_pos = np.empty((len(qpos), self.model.nbody, 3))
+        body_quat = np.empty((len(qpos), self.model.nbody, 4))
+        for i, q in enumerate(qpos):
+            self._scratch.qpos[:] = q
+            mujoco.mj_kinematics(self.model, self._scratch)
+            body_pos[i] = self._scratch.xpos
+            body_quat[i] = self._scratch.xquat
+        return {
+            "index": index,
+            "achieved": achieved,
+            "wheel_target": np.tile(robot.wheel_speeds(float(command[0]), float(command[1])), (len(qpos), 1)),
+            "wheel_speed": qvel[:, 6:8].copy(),
+            "slip": slip,
+            "roll": angles[:, 2],
+            "pitch": angles[:, 1],
+            "body_pos": body_pos,
+            "body_quat": body_quat,
+        }
 
     def pose(self) -> np.ndarray:
         yaw = float(euler(self.data.qpos[3:7])[0, 0])
