@@ -82,7 +82,7 @@ class RerunLogger:
             rec.connect_grpc(self.sink.connect, default_blueprint=blueprint(cfg, reference))
         self.rec = rec
         self.cfg = cfg
-        self.stride = max(1, int(round(1.0 / (self.display_rate * plant.timestep))))
+        self.stride = max(1, round(1.0 / (self.display_rate * plant.timestep)))
         rec.send_recording_name(f"{cfg.name} (seed {cfg.seed}, trial {self.trial})")
         resolved = config_to_dict(cfg)
         rec.send_property("experiment", rr.AnyValues(name=cfg.name, seed=cfg.seed, trial=self.trial))
@@ -332,7 +332,7 @@ def _scene_extent(cfg: ExperimentConfig, reference: Reference | None) -> tuple[n
 def _lift(xy: np.ndarray, z: float = 0.0) -> np.ndarray:
     """x-y points (N, 2) or (2,) at height z."""
     xy = np.asarray(xy, dtype=float)
-    return np.concatenate([xy, np.full(xy.shape[:-1] + (1,), z)], axis=-1)
+    return np.concatenate([xy, np.full((*xy.shape[:-1], 1), z)], axis=-1)
 
 
 def _config_markdown(resolved: dict) -> str:
