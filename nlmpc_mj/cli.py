@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import signal
 import sys
+import threading
 from pathlib import Path
 
 from nlmpc_mj.errors import ConfigError, NlmpcMjError, OutputError
@@ -143,8 +144,8 @@ def _run(args: argparse.Namespace) -> int:
             sink = Sink(save=prepare_output_file(args.save if args.save is not None else out / "recording.rrd"))
         out.mkdir(parents=True, exist_ok=True)
         logger = RerunLogger(sink, display_rate=args.display_rate)
-    with _sigterm_as_interrupt():
-        result = run_experiment(cfg, logger)
+    with _stop_on_signals() as should_stop:
+        result = run_experiment(cfg, logger, should_stop)
     write_outputs(result, out, figure=not args.no_figure)
     m = result.metrics
     print(
@@ -159,17 +160,25 @@ def _run(args: argparse.Namespace) -> int:
 
 
 @contextlib.contextmanager
-def _sigterm_as_interrupt():
-    """SIGTERM ends a run like Ctrl-C does: the loop stops, and outputs and recording are completed."""
+def _stop_on_signals():
+    """SIGINT or SIGTERM ends a run at the next control sample, keeping its outputs and recording.
+
+    The handlers set a flag rather than raise, because an exception raised inside a CasADi solve can
+    be swallowed as a failed solve. A second signal aborts at once.
+    """
+    stop = threading.Event()
 
     def handler(signum, frame):
-        raise KeyboardInterrupt
+        if stop.is_set():
+            raise KeyboardInterrupt
+        stop.set()
 
-    previous = signal.signal(signal.SIGTERM, handler)
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        yield
+        yield stop.is_set
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, old in previous.items():
+            signal.signal(sig, old)
 
 
 def _view(args: argparse.Namespace) -> int:

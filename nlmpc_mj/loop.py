@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,22 +18,31 @@ from nlmpc_mj.references import Reference, make_reference
 from nlmpc_mj.result import ControlTrace, Result
 
 
-def run_experiment(config: ExperimentConfig, logger: Logger | None = None) -> Result:
+def run_experiment(
+    config: ExperimentConfig, logger: Logger | None = None, should_stop: Callable[[], bool] | None = None
+) -> Result:
     """Run one experiment from its config and return its metrics and trajectories.
 
     Args:
         config: A validated config (see :func:`nlmpc_mj.load_config`).
         logger: Where to send samples as they happen; nothing by default.
+        should_stop: Polled every control sample; True ends the run as "interrupted" (the CLI sets it
+            on SIGINT and SIGTERM).
     """
     horizon = config.controller.prediction_horizon * config.control_dt
     reference = make_reference(config.reference, config.duration + horizon + 1.0)
     controller = make_controller(config, reference)
     plant = make_plant(config)
-    return simulate(config, plant, controller, reference, logger or NullLogger())
+    return simulate(config, plant, controller, reference, logger or NullLogger(), should_stop)
 
 
 def simulate(
-    cfg: ExperimentConfig, plant: Plant, controller: Controller, reference: Reference, logger: Logger
+    cfg: ExperimentConfig,
+    plant: Plant,
+    controller: Controller,
+    reference: Reference,
+    logger: Logger,
+    should_stop: Callable[[], bool] | None = None,
 ) -> Result:
     """Drive ``plant`` with ``controller`` for ``cfg.duration`` and collect the result.
 
@@ -49,9 +59,12 @@ def simulate(
     overruns = 0
     start = time.perf_counter()
     try:
-        logger.begin(cfg, reference, plant)
+        logger.begin(cfg, reference, plant)  # set-up, like building plant and controller: not timed
+        start = time.perf_counter()
         for k in range(samples):
             t = k * every * h
+            if should_stop is not None and should_stop():
+                raise KeyboardInterrupt
             measured = plant.measure()
             solve_start = time.perf_counter()
             command, record = controller.compute(t, measured)

@@ -223,3 +223,19 @@ def test_a_noisy_run_is_reproduced_by_its_seed_and_changed_by_another():
     a, b, c = run(3), run(3), run(4)
     assert a["integrated_error"] == b["integrated_error"] and a["final_state"] == b["final_state"]
     assert a["integrated_error"] != c["integrated_error"]
+
+
+def test_vectorised_body_poses_equal_mj_kinematics():
+    import mujoco
+
+    p = plant("plant.mismatch.track_width_scale=1.1", initial=(0.2, -0.1, 0.7))
+    drive(p, 0.4, 1.5, 0.5)
+    qpos = p.data.qpos[None].copy()
+    pos, quat = p.body_poses(qpos)
+    scratch = mujoco.MjData(p.model)
+    scratch.qpos[:] = qpos[0]
+    mujoco.mj_kinematics(p.model, scratch)
+    np.testing.assert_allclose(pos[0], scratch.xpos, atol=1e-12)
+    np.testing.assert_allclose(
+        quat[0] * np.sign(quat[0][:, :1]), scratch.xquat * np.sign(scratch.xquat[:, :1]), atol=1e-12
+    )

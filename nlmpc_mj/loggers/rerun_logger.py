@@ -29,7 +29,7 @@ from nlmpc_mj.plants.base import Plant
 from nlmpc_mj.references import Reference, Setpoint
 
 TIMELINE = "sim_time"
-FLUSH_EVERY = 50
+FLUSH_EVERY = 200
 """Control steps between batched sends of the control-rate time series."""
 _LEVELS = {
     "info": rr.TextLogLevel.INFO,
@@ -69,6 +69,9 @@ class RerunLogger:
         self.rec: rr.RecordingStream | None = None
         self._control: dict[str, list[float]] = {}
         self._path: list[np.ndarray] = []
+        self._plant_rows: list[dict[str, np.ndarray]] = []
+        self._predictions: list[tuple[float, np.ndarray, bool]] = []
+        self._path_ends: list[tuple[float, int]] = []
         self._mjcf = None
 
     # -- set-up -------------------------------------------------------------------------------
@@ -91,6 +94,9 @@ class RerunLogger:
         self._log_reference(cfg, reference)
         self._log_bounds(cfg)
         rec.log("xy/robot", rr.Arrows3D.from_fields(colors=[255, 200, 40], radii=0.006), static=True)
+        rec.log("xy/path", rr.LineStrips3D.from_fields(colors=[240, 240, 240], radii=0.003), static=True)
+        rec.log("xy/prediction", rr.LineStrips3D.from_fields(radii=0.003), static=True)
+        rec.log("xy/prediction_points", rr.Points3D.from_fields(colors=[80, 160, 255], radii=0.006), static=True)
         rec.set_time(TIMELINE, duration=0.0)
         start = plant.pose()
         rec.log(
@@ -181,58 +187,64 @@ class RerunLogger:
             )
         for key, value in values.items():
             c.setdefault(key, []).append(float(value))
-        rec = self.rec
-        rec.set_time(TIMELINE, duration=t)
         if record is not None:
-            colour = [80, 160, 255] if record.success else [255, 150, 40]
-            predicted = _lift(record.predicted_states[:, :2], 0.002)
-            rec.log("xy/prediction", rr.LineStrips3D([predicted], colors=[colour], radii=0.003))
-            rec.log("xy/prediction_points", rr.Points3D(predicted, colors=[colour], radii=0.006))
-        rec.log("xy/path", rr.LineStrips3D([_lift(np.array(self._path), 0.001)], colors=[240, 240, 240], radii=0.003))
+            self._predictions.append((t, _lift(record.predicted_states[:, :2], 0.002), record.success))
+        self._path_ends.append((t, len(self._path)))
         if len(c["t"]) % FLUSH_EVERY == 0:
             self._flush_control()
 
     def interval(self, times: np.ndarray, poses: np.ndarray, plant: Plant) -> None:
         if not len(times):
             return
-        tel = plant.telemetry(self.stride)
-        index = tel.get("index", np.arange(self.stride - 1, len(times), self.stride))
+        snap = plant.snapshot(self.stride)
+        index = snap.pop("index")
+        index = index[index < len(times)]  # a failed interval returns fewer poses than it stepped
         if not len(index):
             return
-        t = times[index]
         p = poses[index]
         self._path.extend(p[:, :2])
-        col = [rr.TimeColumn(TIMELINE, duration=t)]
+        rows = {"t": times[index], "pose": p}
+        rows.update({k: v[: len(index)] for k, v in snap.items()})
+        self._plant_rows.append(rows)
+        self._plant = plant
+
+    def _flush_plant(self) -> None:
+        """Send the buffered plant-rate rows: one send_columns per entity per flush."""
+        if not self._plant_rows:
+            return
+        cat = {k: np.concatenate([r[k] for r in self._plant_rows]) for k in self._plant_rows[0]}
+        self._plant_rows = []
+        cat.update(self._plant.telemetry({k: v for k, v in cat.items() if k not in ("t", "pose")}))
+        col = [rr.TimeColumn(TIMELINE, duration=cat["t"])]
         send = self.rec.send_columns
+        p = cat["pose"]
         heading = 0.1 * np.column_stack([np.cos(p[:, 2]), np.sin(p[:, 2]), np.zeros(len(p))])
         send("xy/robot", indexes=col, columns=rr.Arrows3D.columns(origins=_lift(p[:, :2], 0.003), vectors=heading))
-        series = {
-            "input/u/achieved": tel.get("achieved", np.empty((0, 2)))[:, 0],
-            "input/w/achieved": tel.get("achieved", np.empty((0, 2)))[:, 1],
-        }
-        if "wheel_speed" in tel:
+        series = {}
+        if "achieved" in cat:
+            series.update({"input/u/achieved": cat["achieved"][:, 0], "input/w/achieved": cat["achieved"][:, 1]})
+        if "wheel_speed" in cat:
             series.update(
                 {
-                    "wheels/left/target": tel["wheel_target"][:, 0],
-                    "wheels/left/actual": tel["wheel_speed"][:, 0],
-                    "wheels/right/target": tel["wheel_target"][:, 1],
-                    "wheels/right/actual": tel["wheel_speed"][:, 1],
-                    "physics/slip_left": tel["slip"][:, 0],
-                    "physics/slip_right": tel["slip"][:, 1],
-                    "physics/roll": tel["roll"],
-                    "physics/pitch": tel["pitch"],
+                    "wheels/left/target": cat["wheel_target"][:, 0],
+                    "wheels/left/actual": cat["wheel_speed"][:, 0],
+                    "wheels/right/target": cat["wheel_target"][:, 1],
+                    "wheels/right/actual": cat["wheel_speed"][:, 1],
+                    "physics/slip_left": cat["slip"][:, 0],
+                    "physics/slip_right": cat["slip"][:, 1],
+                    "physics/roll": cat["roll"],
+                    "physics/pitch": cat["pitch"],
                 }
             )
         for key, values in series.items():
-            if len(values):
-                send(f"timeseries/{key}", indexes=col, columns=rr.Scalars.columns(scalars=values))
-        if self._mjcf is not None and "body_pos" in tel:
-            quat = tel["body_quat"][:, :, [1, 2, 3, 0]]  # MuJoCo w x y z -> Rerun x y z w
+            send(f"timeseries/{key}", indexes=col, columns=rr.Scalars.columns(scalars=values))
+        if self._mjcf is not None and "body_pos" in cat:
+            quat = cat["body_quat"][:, :, [1, 2, 3, 0]]  # MuJoCo w x y z -> Rerun x y z w
             for b, path in enumerate(self._bodies):
                 send(
                     path,
                     indexes=col,
-                    columns=rr.Transform3D.columns(translation=tel["body_pos"][:, b], quaternion=quat[:, b]),
+                    columns=rr.Transform3D.columns(translation=cat["body_pos"][:, b], quaternion=quat[:, b]),
                 )
 
     def event(self, t: float, level: str, text: str) -> None:
@@ -259,12 +271,43 @@ class RerunLogger:
     def _flush_control(self) -> None:
         c = self._control
         if not c.get("t"):
+            self._flush_plant()
+            self._flush_paths()
             return
         col = [rr.TimeColumn(TIMELINE, duration=c["t"])]
         for key, values in c.items():
             if key != "t":
                 self.rec.send_columns(f"timeseries/{key}", indexes=col, columns=rr.Scalars.columns(scalars=values))
         self._control = {}
+        self._flush_plant()
+        self._flush_paths()
+
+    def _flush_paths(self) -> None:
+        """Predictions and the path so far, one row per control step, in one send_columns each."""
+        send = self.rec.send_columns
+        if self._predictions:
+            times = [t for t, _, _ in self._predictions]
+            strips = [p for _, p, _ in self._predictions]
+            colours = [[80, 160, 255] if ok else [255, 150, 40] for _, _, ok in self._predictions]
+            col = [rr.TimeColumn(TIMELINE, duration=times)]
+            ones = [1] * len(strips)
+            send(
+                "xy/prediction",
+                indexes=col,
+                columns=rr.LineStrips3D.columns(strips=strips, colors=colours).partition(ones),
+            )
+            send(
+                "xy/prediction_points",
+                indexes=col,
+                columns=rr.Points3D.columns(positions=np.concatenate(strips)).partition([len(p) for p in strips]),
+            )
+            self._predictions = []
+        if self._path_ends:
+            path = _lift(np.array(self._path), 0.001)
+            col = [rr.TimeColumn(TIMELINE, duration=[t for t, _ in self._path_ends])]
+            strips = [path[:n] for _, n in self._path_ends]
+            send("xy/path", indexes=col, columns=rr.LineStrips3D.columns(strips=strips).partition([1] * len(strips)))
+            self._path_ends = []
 
 
 def blueprint(cfg: ExperimentConfig, reference: Reference | None = None) -> rrb.Blueprint:

@@ -37,8 +37,12 @@ class Plant(Protocol):
         """The pose the controller sees now (may differ from the true pose)."""
         ...
 
-    def telemetry(self, stride: int) -> dict[str, np.ndarray]:
-        """Every ``stride``-th step of the last advance(), for loggers (keys are plant-specific)."""
+    def snapshot(self, stride: int) -> dict[str, np.ndarray]:
+        """Every ``stride``-th step of the last advance(), raw: "index" (0-based offsets) and plant state."""
+        ...
+
+    def telemetry(self, snapshot: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Physical quantities (plant-specific keys) of concatenated snapshots, for loggers."""
         ...
 
     def metrics(self) -> dict[str, object]:

@@ -43,10 +43,14 @@ class KinematicPlant:
         self.sensor.record(poses)
         return poses
 
-    def telemetry(self, stride: int) -> dict[str, np.ndarray]:
-        """The ideal plant achieves its command exactly: "index" and "achieved" [u, w] per stride."""
+    def snapshot(self, stride: int) -> dict[str, np.ndarray]:
+        """Every ``stride``-th step of the last advance(): "index" and the held "command"."""
         index = np.arange(stride - 1, self._last_steps, stride)
-        return {"index": index, "achieved": np.tile(self._command, (len(index), 1))}
+        return {"index": index, "command": np.tile(self._command, (len(index), 1))}
+
+    def telemetry(self, snapshot: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The ideal plant achieves its command exactly."""
+        return {"achieved": snapshot["command"]}
 
     def pose(self) -> np.ndarray:
         return self._pose.copy()

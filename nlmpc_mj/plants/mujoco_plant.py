@@ -61,6 +61,21 @@ def rotations(quats: np.ndarray) -> np.ndarray:
     )
 
 
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of quaternions [w, x, y, z], row-wise (either may be a single quaternion)."""
+    a, b = np.broadcast_arrays(np.atleast_2d(a), np.atleast_2d(b))
+    w1, x1, y1, z1 = a.T
+    w2, x2, y2, z2 = b.T
+    return np.column_stack(
+        [
+            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        ]
+    )
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product of (N, 3) arrays (np.cross is slow on short arrays)."""
     return np.column_stack(
@@ -103,7 +118,9 @@ class MujocoPlant:
         self._state = np.empty(mujoco.mj_stateSize(self.model, _SPEC))
         self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._pending_rows = 0
-        self._scratch = mujoco.MjData(self.model)
+        self._wheel_joints = [
+            (self.model.body(f"{side}_wheel").id, self.model.joint(f"{side}_wheel").id) for side in ("left", "right")
+        ]
         self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.velocity_log: list[tuple[np.ndarray, np.ndarray]] | None = None
         """Set to a list to collect (wheel speeds (N, 2) [rad/s], achieved [u, w] (N, 2)) per step."""
@@ -211,33 +228,52 @@ class MujocoPlant:
         s["max_pitch"] = max(s["max_pitch"], float(np.abs(angles[:, 1]).max()))
         s["max_roll"] = max(s["max_roll"], float(np.abs(angles[:, 2]).max()))
 
-    def telemetry(self, stride: int) -> dict[str, np.ndarray]:
-        """Every ``stride``-th step of the last advance(): for loggers, computed only when asked.
+    def body_poses(self, qpos: np.ndarray, R: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """World positions (k, nbody, 3) and quaternions (k, nbody, 4, w x y z) of every body, vectorised.
 
-        Returns arrays keyed "index" (step offsets within the interval, 0-based), "achieved" [u, w],
-        "wheel_target" and "wheel_speed" [rad/s] (left, right), "slip" [m/s] (left, right), "roll",
-        "pitch" [rad], "body_pos" (k, nbody, 3) and "body_quat" (k, nbody, 4, w x y z).
+        The robot is a free chassis carrying wheel bodies on hinges; a test checks this against
+        mj_kinematics.
         """
+        m = self.model
+        k = len(qpos)
+        R = rotations(qpos[:, 3:7]) if R is None else R
+        pos = np.zeros((k, m.nbody, 3))
+        quat = np.tile([1.0, 0.0, 0.0, 0.0], (k, m.nbody, 1))
+        pos[:, self._chassis] = qpos[:, :3]
+        quat[:, self._chassis] = qpos[:, 3:7]
+        for body, joint in self._wheel_joints:
+            pos[:, body] = qpos[:, :3] + R @ m.body_pos[body]
+            half = 0.5 * qpos[:, m.jnt_qposadr[joint]]
+            axis = m.jnt_axis[joint]
+            spin = np.column_stack([np.cos(half), np.sin(half)[:, None] * axis])
+            quat[:, body] = _quat_mul(_quat_mul(qpos[:, 3:7], m.body_quat[body]), spin)
+        return pos, quat
+
+    def snapshot(self, stride: int) -> dict[str, np.ndarray]:
+        """Every ``stride``-th step of the last advance(), raw and cheap: "index" (0-based offsets),
+        "qpos", "qvel" and "command". Loggers concatenate snapshots and pass them to ``telemetry``."""
         if self._last is None:
-            return {}
+            return {"index": np.zeros(0, dtype=int)}
         qpos, qvel, command = self._last
         index = np.arange(stride - 1, len(qpos), stride)
-        qpos, qvel = qpos[index], qvel[index]
+        return {"index": index, "qpos": qpos[index], "qvel": qvel[index], "command": np.tile(command, (len(index), 1))}
+
+    def telemetry(self, snapshot: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Physical quantities of (concatenated) snapshots, in one vectorised pass.
+
+        Returns "achieved" [u, w], "wheel_target" and "wheel_speed" [rad/s] (left, right), "slip" [m/s]
+        (left, right), "roll", "pitch" [rad], "body_pos" (k, nbody, 3), "body_quat" (k, nbody, 4, w x y z).
+        """
+        qpos, qvel, command = snapshot["qpos"], snapshot["qvel"], snapshot["command"]
         R = rotations(qpos[:, 3:7])
         angles = euler_from_rotations(R)
         achieved, slip = self._step_quantities(qpos, qvel, R)
-        body_pos = np.empty((len(qpos), self.model.nbody, 3))
-        body_quat = np.empty((len(qpos), self.model.nbody, 4))
-        for i, q in enumerate(qpos):
-            self._scratch.qpos[:] = q
-            mujoco.mj_kinematics(self.model, self._scratch)
-            body_pos[i] = self._scratch.xpos
-            body_quat[i] = self._scratch.xquat
+        body_pos, body_quat = self.body_poses(qpos, R)
+        targets = np.column_stack(robot.wheel_speeds(command[:, 0], command[:, 1]))
         return {
-            "index": index,
             "achieved": achieved,
-            "wheel_target": np.tile(robot.wheel_speeds(float(command[0]), float(command[1])), (len(qpos), 1)),
-            "wheel_speed": qvel[:, 6:8].copy(),
+            "wheel_target": targets,
+            "wheel_speed": qvel[:, 6:8],
             "slip": slip,
             "roll": angles[:, 2],
             "pitch": angles[:, 1],

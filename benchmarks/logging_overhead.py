@@ -1,0 +1,56 @@
+"""Rerun logging overhead: fig. 7 in MuJoCo with and without the recording.
+
+Run: python benchmarks/logging_overhead.py [--repeats N]
+
+Alternates runs without and with a recording (to a temporary .rrd). For each it prints the median of
+two wall times: the whole run_experiment call (building plant and controller, the recording's set-up,
+the loop, and the final flush and close of the recording), and the closed loop alone (metrics.json's
+wall_time, from which real_time_factor is computed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from nlmpc_mj import load_config, run_experiment
+from nlmpc_mj.loggers.rerun_logger import RerunLogger, Sink
+
+FIG07 = Path(__file__).resolve().parent.parent / "experiments" / "mujoco" / "fig07_exponential.toml"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=9)
+    args = parser.parse_args()
+    cfg = load_config(FIG07)
+    plain, logged = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(args.repeats):
+            plain.append(timed(lambda: run_experiment(cfg)))
+            logger = RerunLogger(Sink(save=Path(tmp) / f"run{i}.rrd"))
+            logged.append(timed(lambda logger=logger: run_experiment(cfg, logger)))
+    print(f"fig07 in MuJoCo, {cfg.duration:.0f} s simulated, {args.repeats} runs each (medians)")
+    for name, column in (("whole call", 0), ("closed loop", 1)):
+        a = float(np.median([r[column] for r in plain]))
+        b = float(np.median([r[column] for r in logged]))
+        print(
+            f"  {name:11s}: without {1e3 * a:6.1f} ms (RTF {cfg.duration / a:6.1f}), with recording "
+            f"{1e3 * b:6.1f} ms (RTF {cfg.duration / b:6.1f}), overhead {100 * (b / a - 1):5.1f}%"
+        )
+    print("  targets: overhead <= 25% of the unlogged run time, RTF >= 50 with the recording")
+
+
+def timed(run) -> tuple[float, float]:
+    """(whole-call wall time, closed-loop wall time) in [s]."""
+    start = time.perf_counter()
+    result = run()
+    return time.perf_counter() - start, float(result.metrics["wall_time"])
+
+
+if __name__ == "__main__":
+    main()
