@@ -1,4 +1,4 @@
-"""Rerun logging overhead: fig. 7 in MuJoCo with and without the recording.
+"""Rerun logging overhead: fig. 7 (10 s) and fig. 11 (25 s) in MuJoCo with and without the recording.
 
 Run: python benchmarks/logging_overhead.py [--repeats N]
 
@@ -20,21 +20,27 @@ import numpy as np
 from nlmpc_mj import load_config, run_experiment
 from nlmpc_mj.loggers.rerun_logger import RerunLogger, Sink
 
-FIG07 = Path(__file__).resolve().parent.parent / "experiments" / "mujoco" / "fig07_exponential.toml"
+MUJOCO = Path(__file__).resolve().parent.parent / "experiments" / "mujoco"
+EXPERIMENTS = [MUJOCO / "fig07_exponential.toml", MUJOCO / "fig11_tracking_exponential.toml"]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=9)
     args = parser.parse_args()
-    cfg = load_config(FIG07)
+    for path in EXPERIMENTS:
+        report(load_config(path), args.repeats)
+    print("  targets: overhead <= 25% of the unlogged run time, RTF >= 50 with the recording")
+
+
+def report(cfg, repeats: int) -> None:
     plain, logged = [], []
     with tempfile.TemporaryDirectory() as tmp:
-        for i in range(args.repeats):
+        for i in range(repeats):
             plain.append(timed(lambda: run_experiment(cfg)))
             logger = RerunLogger(Sink(save=Path(tmp) / f"run{i}.rrd"))
             logged.append(timed(lambda logger=logger: run_experiment(cfg, logger)))
-    print(f"fig07 in MuJoCo, {cfg.duration:.0f} s simulated, {args.repeats} runs each (medians)")
+    print(f"{cfg.name}, {cfg.duration:.0f} s simulated, {repeats} runs each (medians)")
     for name, column in (("whole call", 0), ("closed loop", 1)):
         a = float(np.median([r[column] for r in plain]))
         b = float(np.median([r[column] for r in logged]))
@@ -42,7 +48,6 @@ def main() -> None:
             f"  {name:11s}: without {1e3 * a:6.1f} ms (RTF {cfg.duration / a:6.1f}), with recording "
             f"{1e3 * b:6.1f} ms (RTF {cfg.duration / b:6.1f}), overhead {100 * (b / a - 1):5.1f}%"
         )
-    print("  targets: overhead <= 25% of the unlogged run time, RTF >= 50 with the recording")
 
 
 def timed(run) -> tuple[float, float]:

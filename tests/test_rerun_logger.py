@@ -32,14 +32,14 @@ def read(path: Path) -> dict[str, list]:
     return out
 
 
-def scalars(batches) -> tuple[np.ndarray, np.ndarray]:
-    """(sim_time [s], value) of a scalar series, sorted by time."""
+def scalars(batches, column: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(sim_time [s], value of one column) of a scalar series entity, sorted by time."""
     t, v = [], []
     for rb in batches:
         if "Scalars:scalars" not in rb.schema.names:
             continue
         t += [x.total_seconds() for x in rb.column("sim_time").to_pylist()]
-        v += [x[0] for x in rb.column("Scalars:scalars").to_pylist()]
+        v += [x[column] for x in rb.column("Scalars:scalars").to_pylist()]
     order = np.argsort(t, kind="stable")
     return np.array(t)[order], np.array(v)[order]
 
@@ -74,13 +74,15 @@ def test_expected_entities_exist(recorded):
         "/robot3d/visual_geometries/chassis/castor_visual",
         "/robot3d/visual_geometries/left_wheel/left_wheel_visual",
         "/robot3d/visual_geometries/world/floor",
-        "/timeseries/state/x",
+        "/timeseries/state",
+        "/timeseries/error",
         "/timeseries/input/u/commanded",
         "/timeseries/input/u/achieved",
         "/timeseries/input/u/bound_upper",
-        "/timeseries/wheels/left/actual",
-        "/timeseries/solver/solve_ms",
-        "/timeseries/physics/slip_left",
+        "/timeseries/input/w/bound_lower",
+        "/timeseries/wheels",
+        "/timeseries/solver",
+        "/timeseries/physics",
         "/config",
         "/__properties/config",
     ):
@@ -92,16 +94,17 @@ def test_time_series_have_one_row_per_step_and_equal_trajectory_csv(recorded):
     data = read(out / "recording.rrd")
     rows = list(csv.DictReader((out / "trajectory.csv").open()))
     csv_t = np.array([float(r["t"]) for r in rows])
-    for entity, column in (
-        ("state/x", "x"),
-        ("state/y", "y"),
-        ("state/theta", "theta"),
-        ("input/u/commanded", "u"),
-        ("input/w/commanded", "w"),
-        ("state/x_ref", "x_ref"),
-        ("solver/solve_ms", "solve_ms"),
+    for entity, index, column in (
+        ("state", 0, "x"),
+        ("state", 1, "y"),
+        ("state", 2, "theta"),
+        ("state", 3, "x_ref"),
+        ("state", 5, "theta_ref"),
+        ("input/u/commanded", 0, "u"),
+        ("input/w/commanded", 0, "w"),
+        ("solver", 0, "solve_ms"),
     ):
-        t, v = scalars(data[f"/timeseries/{entity}"])
+        t, v = scalars(data[f"/timeseries/{entity}"], index)
         assert len(t) == result.metrics["steps"] == len(rows), entity
         np.testing.assert_allclose(t, csv_t, atol=1e-9)
         np.testing.assert_allclose(v, [float(r[column]) for r in rows], rtol=1e-6, atol=1e-9, err_msg=entity)
@@ -168,7 +171,7 @@ def test_an_interrupted_run_leaves_a_valid_recording_and_its_metrics(tmp_path, s
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["status"] == "interrupted"
     assert 0 < metrics["simulated_time"] < 3000.0
-    t, _ = scalars(read(rrd)["/timeseries/state/x"])
+    t, _ = scalars(read(rrd)["/timeseries/state"])
     assert len(t) == metrics["steps"]
 
 

@@ -31,6 +31,18 @@ from nlmpc_mj.references import Reference, Setpoint
 TIMELINE = "sim_time"
 FLUSH_EVERY = 200
 """Control steps between batched sends of the control-rate time series."""
+SERIES = {
+    "state": ["x [m]", "y [m]", "theta [rad]", "x_ref", "y_ref", "theta_ref"],
+    "error": ["position error [m]", "heading error [rad]"],
+    "input/u/commanded": ["u commanded"],
+    "input/w/commanded": ["w commanded"],
+    "input/u/achieved": ["u achieved"],
+    "input/w/achieved": ["w achieved"],
+    "solver": ["solve time [ms]", "iterations", "cost"],
+    "wheels": ["left target", "left actual", "right target", "right actual"],
+    "physics": ["slip left [m/s]", "slip right [m/s]", "roll [rad]", "pitch [rad]"],
+}
+"""Each time-series entity and the names of its columns (one scalar per column, in this order)."""
 _LEVELS = {
     "info": rr.TextLogLevel.INFO,
     "warn": rr.TextLogLevel.WARN,
@@ -93,6 +105,9 @@ class RerunLogger:
         rec.log("config", rr.TextDocument(_config_markdown(resolved), media_type=rr.MediaType.MARKDOWN), static=True)
         self._log_reference(cfg, reference)
         self._log_bounds(cfg)
+        for entity, names in SERIES.items():
+            colours = [[255, 127, 14]] if entity.endswith("commanded") else _palette(len(names))
+            rec.log(f"timeseries/{entity}", rr.SeriesLines(names=names, colors=colours), static=True)
         rec.log("xy/robot", rr.Arrows3D.from_fields(colors=[255, 200, 40], radii=0.006), static=True)
         rec.log("xy/path", rr.LineStrips3D.from_fields(colors=[240, 240, 240], radii=0.003), static=True)
         rec.log("xy/prediction", rr.LineStrips3D.from_fields(radii=0.003), static=True)
@@ -164,29 +179,13 @@ class RerunLogger:
         self, t: float, pose: np.ndarray, command: np.ndarray, ref: np.ndarray, record: SolveRecord | None
     ) -> None:
         c = self._control
-        values = {
-            "t": t,
-            "state/x": pose[0],
-            "state/y": pose[1],
-            "state/theta": pose[2],
-            "state/x_ref": ref[0],
-            "state/y_ref": ref[1],
-            "state/theta_ref": ref[2],
-            "error/position": float(np.hypot(pose[0] - ref[0], pose[1] - ref[1])),
-            "error/heading": float(pose[2] - ref[2]),
-            "input/u/commanded": command[0],
-            "input/w/commanded": command[1],
-        }
+        c.setdefault("t", []).append(t)
+        c.setdefault("state", []).append([pose[0], pose[1], pose[2], ref[0], ref[1], ref[2]])
+        c.setdefault("error", []).append([float(np.hypot(pose[0] - ref[0], pose[1] - ref[1])), pose[2] - ref[2]])
+        c.setdefault("input/u/commanded", []).append([command[0]])
+        c.setdefault("input/w/commanded", []).append([command[1]])
         if record is not None:
-            values.update(
-                {
-                    "solver/solve_ms": 1e3 * record.solve_time,
-                    "solver/iterations": float(record.iterations),
-                    "solver/cost": record.cost,
-                }
-            )
-        for key, value in values.items():
-            c.setdefault(key, []).append(float(value))
+            c.setdefault("solver", []).append([1e3 * record.solve_time, float(record.iterations), record.cost])
         if record is not None:
             self._predictions.append((t, _lift(record.predicted_states[:, :2], 0.002), record.success))
         self._path_ends.append((t, len(self._path)))
@@ -222,20 +221,17 @@ class RerunLogger:
         send("xy/robot", indexes=col, columns=rr.Arrows3D.columns(origins=_lift(p[:, :2], 0.003), vectors=heading))
         series = {}
         if "achieved" in cat:
-            series.update({"input/u/achieved": cat["achieved"][:, 0], "input/w/achieved": cat["achieved"][:, 1]})
+            series.update({"input/u/achieved": cat["achieved"][:, :1], "input/w/achieved": cat["achieved"][:, 1:]})
         if "wheel_speed" in cat:
-            series.update(
-                {
-                    "wheels/left/target": cat["wheel_target"][:, 0],
-                    "wheels/left/actual": cat["wheel_speed"][:, 0],
-                    "wheels/right/target": cat["wheel_target"][:, 1],
-                    "wheels/right/actual": cat["wheel_speed"][:, 1],
-                    "physics/slip_left": cat["slip"][:, 0],
-                    "physics/slip_right": cat["slip"][:, 1],
-                    "physics/roll": cat["roll"],
-                    "physics/pitch": cat["pitch"],
-                }
+            series["wheels"] = np.column_stack(
+                [
+                    cat["wheel_target"][:, 0],
+                    cat["wheel_speed"][:, 0],
+                    cat["wheel_target"][:, 1],
+                    cat["wheel_speed"][:, 1],
+                ]
             )
+            series["physics"] = np.column_stack([cat["slip"], cat["roll"], cat["pitch"]])
         for key, values in series.items():
             send(f"timeseries/{key}", indexes=col, columns=rr.Scalars.columns(scalars=values))
         if self._mjcf is not None and "body_pos" in cat:
@@ -270,15 +266,16 @@ class RerunLogger:
 
     def _flush_control(self) -> None:
         c = self._control
-        if not c.get("t"):
-            self._flush_plant()
-            self._flush_paths()
-            return
-        col = [rr.TimeColumn(TIMELINE, duration=c["t"])]
-        for key, values in c.items():
-            if key != "t":
-                self.rec.send_columns(f"timeseries/{key}", indexes=col, columns=rr.Scalars.columns(scalars=values))
-        self._control = {}
+        if c.get("t"):
+            col = [rr.TimeColumn(TIMELINE, duration=c["t"])]
+            for key, rows in c.items():
+                if key != "t":
+                    self.rec.send_columns(
+                        f"timeseries/{key}",
+                        indexes=col,
+                        columns=rr.Scalars.columns(scalars=np.asarray(rows, dtype=float)),
+                    )
+            self._control = {}
         self._flush_plant()
         self._flush_paths()
 
@@ -370,6 +367,11 @@ def _scene_extent(cfg: ExperimentConfig, reference: Reference | None) -> tuple[n
     pts = np.vstack(points)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     return (lo + hi) / 2, float(max(hi - lo) / 2 + 0.3)
+
+
+def _palette(n: int) -> list[list[int]]:
+    base = [[31, 119, 180], [255, 127, 14], [44, 160, 44], [140, 190, 255], [255, 190, 120], [150, 220, 150]]
+    return [base[i % len(base)] for i in range(n)]
 
 
 def _lift(xy: np.ndarray, z: float = 0.0) -> np.ndarray:
