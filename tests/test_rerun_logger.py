@@ -262,3 +262,41 @@ def test_recording_does_not_change_the_run(recorded):
     plain = run_experiment(load_config(MUJOCO / "fig07_exponential.toml"))
     for key in ("integrated_error", "final_state", "settling_time", "wheel_slip", "command_tracking_rms"):
         assert plain.metrics[key] == logged.metrics[key], key
+
+
+def test_connect_streams_the_run_and_its_blueprint_to_a_running_viewer(tmp_path):
+    viewer = _viewer_or_skip()
+    try:
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "nlmpc_mj.cli",
+                "run",
+                "paper/fig04_astolfi",
+                "--set",
+                "duration=2.0",
+                "--no-figure",
+                "--connect",
+                "rerun+http://127.0.0.1:9891/proxy",
+                "--out",
+                str(tmp_path),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert proc.returncode == 0, proc.stderr
+        state = None
+        for _ in range(50):
+            state = viewer.get_state()
+            if state.recordings and state.recordings[0].timelines:
+                break
+            time.sleep(0.2)
+    finally:
+        viewer.quit()
+    assert not (tmp_path / "recording.rrd").exists()  # streamed, not saved
+    rec = state.recordings[0]
+    assert rec.store_id.endswith("fig04_astolfi-seed0-trial0")
+    assert rec.timelines[0].name == "sim_time" and rec.timelines[0].end == 2_000_000_000
+    assert {v.name for v in state.views} >= {"States x, y, theta and references", "Events"}
