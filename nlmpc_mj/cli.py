@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import signal
 import sys
 import threading
@@ -84,6 +85,27 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", type=Path, default=Path("runs/reproduce"), help="output directory")
     rep.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     rep.set_defaults(func=_reproduce)
+    for name, helptext in (
+        ("sweep", "run a robustness sweep: grid and/or Monte Carlo over mismatch keys"),
+        ("margin", "find robustness margins by bisection, per key, controller and direction"),
+    ):
+        sp = sub.add_parser(name, help=helptext)
+        sp.add_argument("sweep", type=Path, help="the sweep TOML file")
+        sp.add_argument("--out", type=Path, help="output directory (default: runs/<sweep-name>/)")
+        sp.add_argument(
+            "--workers", type=int, default=os.cpu_count() or 1, help="local worker processes (default: cores)"
+        )
+        sp.add_argument("--cluster", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://127.0.0.1:8786")
+        if name == "sweep":
+            sp.add_argument("--resume", action="store_true", help="skip trials already in DIR/results.csv")
+            sp.add_argument(
+                "--rrd",
+                choices=("all", "failed", "none"),
+                default="failed",
+                help="which trials keep a recording in DIR/rrd/ (default: failed)",
+            )
+        sp.set_defaults(func=_sweep if name == "sweep" else _margin)
+
     fid = sub.add_parser("fidelity", help="open-loop drift of the MuJoCo robot against the exact unicycle")
     fid.add_argument("--out", type=Path, default=Path("runs/fidelity"), help="output directory")
     fid.add_argument(
@@ -96,6 +118,69 @@ def _parser() -> argparse.ArgumentParser:
     )
     fid.set_defaults(func=_fidelity)
     return parser
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from nlmpc_mj.outputs import prepare_output_dir, write_atomic
+    from nlmpc_mj.sweep import completed_indices, executor, read_results, run_sweep
+    from nlmpc_mj.sweep_config import load_sweep, trials
+    from nlmpc_mj.sweep_report import figures, summary_markdown
+
+    sweep = load_sweep(args.sweep)
+    if args.workers < 1:
+        raise ConfigError("--workers", "", f"must be >= 1, got {args.workers}")
+    out = prepare_output_dir(args.out if args.out is not None else Path("runs") / sweep.name)
+    every = trials(sweep)
+    results = out / "results.csv"
+    if results.exists() and not args.resume:
+        raise OutputError(f"{results}: exists; use --resume to continue it or choose another --out")
+    done = completed_indices(results) if args.resume else set()
+    todo = [t for t in every if t.index not in done]
+    out.mkdir(parents=True, exist_ok=True)
+    counts = {"pass": 0, "fail": 0}
+    bar = tqdm(total=len(every), initial=len(every) - len(todo), unit="trial", desc=sweep.name, dynamic_ncols=True)
+
+    def progress(row):
+        counts["pass" if row.get("passed") else "fail"] += 1
+        bar.set_postfix(passed=counts["pass"], failed=counts["fail"])
+        bar.update(1)
+
+    with _stop_on_signals() as should_stop, executor(args.workers, args.cluster) as pool:
+        del should_stop  # a signal interrupts the wait; finished trials are already in results.csv
+        try:
+            run_sweep(sweep, todo, pool, results, args.rrd, progress)
+        except KeyboardInterrupt:
+            bar.close()
+            print(f"interrupted; {results} holds the finished trials; continue with --resume", file=sys.stderr)
+            return 130
+    bar.close()
+    rows = read_results(results)
+    write_atomic(out / "summary.md", summary_markdown(sweep, rows, f"nlmpc-mj sweep {args.sweep}").encode())
+    for name, png in figures(sweep, rows).items():
+        write_atomic(out / name, png)
+    passed = sum(1 for r in rows if r.get("passed") is True)
+    print(f"{sweep.name}: {passed} of {len(rows)} trials passed; wrote {out}/results.csv and summary.md")
+    return 0
+
+
+def _margin(args: argparse.Namespace) -> int:
+    from nlmpc_mj.margin import margins_figure, margins_markdown, run_margins
+    from nlmpc_mj.outputs import prepare_output_dir, write_atomic
+    from nlmpc_mj.sweep import executor
+    from nlmpc_mj.sweep_config import load_sweep
+
+    sweep = load_sweep(args.sweep)
+    if not sweep.margin:
+        raise ConfigError(str(args.sweep), "margin", "no [margin] table: nothing to search")
+    out = prepare_output_dir(args.out if args.out is not None else Path("runs") / f"{sweep.name}_margins")
+    with executor(args.workers, args.cluster) as pool:
+        margins = run_margins(sweep, pool)
+    write_atomic(out / "margins.md", margins_markdown(sweep, margins, f"nlmpc-mj margin {args.sweep}").encode())
+    write_atomic(out / "margins.png", margins_figure(sweep, margins))
+    print(f"{sweep.name}: {len(margins)} searches; wrote {out}/margins.md")
+    return 0
 
 
 def _fidelity(args: argparse.Namespace) -> int:

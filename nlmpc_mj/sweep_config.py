@@ -1,0 +1,329 @@
+"""Sweep files: a base experiment, the controllers to compare, the mismatch space, the pass criterion.
+
+A sweep is expanded into trials, each a plain-data set of ``--set`` overrides with its own seed, so
+that trials can cross process (or machine) boundaries and give the same results in any order.
+
+Example::
+
+    name = "track_width"
+    base = "mujoco/fig07_exponential"   # experiment name, or a path relative to this file
+    seed = 0
+    [controllers]
+    nlmpc_exponential = {}
+    samson = { "controller.type" = "samson" }
+    [grid]
+    "plant.mismatch.track_width_scale" = [0.8, 1.0, 1.2]
+    [montecarlo]
+    trials = 200
+    [montecarlo.keys]
+    "plant.mismatch.chassis_mass_scale" = { dist = "uniform", low = 0.5, high = 2.0 }
+    # "a+b" as a key sets both keys to the same value (e.g. both wheel radii)
+    [pass]
+    final_position_error = 0.05
+    [margin]
+    "plant.mismatch.track_width_scale" = { nominal = 1.0, low = 0.3, high = 3.0, resolution = 0.01 }
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from nlmpc_mj.config_load import apply_override, config_from_dict, load_config
+from nlmpc_mj.errors import ConfigError
+from nlmpc_mj.experiments import resolve_experiment
+
+DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std")}
+TOP_KEYS = {"name", "description", "base", "seed", "set", "controllers", "grid", "montecarlo", "pass", "margin"}
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """A Monte Carlo distribution of one key (scalars, or lists drawn element-wise)."""
+
+    kind: str
+    a: Any
+    b: Any
+
+    def draw(self, rng: np.random.Generator) -> Any:
+        a, b = np.asarray(self.a, dtype=float), np.asarray(self.b, dtype=float)
+        value = np.asarray(rng.uniform(a, b) if self.kind == "uniform" else rng.normal(a, b))
+        return value.tolist() if value.ndim else float(value)
+
+
+@dataclass(frozen=True)
+class MarginSpec:
+    """Search range and resolution of one key's robustness margin."""
+
+    nominal: float
+    low: float
+    high: float
+    resolution: float
+
+
+@dataclass(frozen=True)
+class PassCriterion:
+    """A trial passes if it completed (no tipping, no physics failure) within the error bound."""
+
+    final_position_error: float = 0.05
+
+    def passed(self, metrics: dict[str, Any]) -> bool:
+        error = metrics.get("final_position_error")
+        return (
+            metrics.get("status") == "completed"
+            and not metrics.get("tipped", False)
+            and error is not None
+            and math.isfinite(error)
+            and error <= self.final_position_error
+        )
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A parsed, validated sweep."""
+
+    name: str
+    source: Path
+    base: Path
+    seed: int
+    common: dict[str, Any]
+    controllers: dict[str, dict[str, Any]]
+    grid: dict[str, list[Any]]
+    montecarlo_trials: int
+    montecarlo: dict[str, Distribution]
+    criterion: PassCriterion
+    margin: dict[str, MarginSpec] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One run of a sweep, as plain data: its index, controller, mismatch values and seed."""
+
+    index: int
+    controller: str
+    level: str
+    params: dict[str, Any]
+    seed: int
+
+    def overrides(self, sweep: Sweep) -> list[str]:
+        values = {**sweep.common, **sweep.controllers[self.controller], **self.params, "seed": self.seed}
+        return [f"{k}={_literal(v)}" for k, v in values.items()]
+
+
+def load_sweep(path: str | Path) -> Sweep:
+    """Read and validate a sweep file; every key is checked against a real config before any trial."""
+    path = Path(path)
+    source = str(path)
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(source, "", "file not found") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(source, "", f"not valid TOML: {exc}") from None
+    unknown = sorted(set(raw) - TOP_KEYS)
+    if unknown:
+        raise ConfigError(source, unknown[0], f"unknown key; valid keys: {', '.join(sorted(TOP_KEYS))}")
+    if "base" not in raw or not isinstance(raw["base"], str):
+        raise ConfigError(source, "base", "expected the base experiment: a name from 'nlmpc-mj list' or a path")
+    base = resolve_experiment(raw["base"])
+    if not base.exists() and (path.parent / raw["base"]).exists():
+        base = path.parent / raw["base"]
+    load_config(base)  # the base must itself be valid
+    seed = raw.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(source, "seed", f"expected an integer >= 0, got {seed!r}")
+    common = _table(raw.get("set", {}), "set", source)
+    controllers = {
+        k: _table(v, f"controllers.{k}", source)
+        for k, v in _table(raw.get("controllers", {}), "controllers", source).items()
+    }
+    if not controllers:
+        controllers = {"base": {}}
+    grid = _grid(_table(raw.get("grid", {}), "grid", source), source)
+    mc_raw = _table(raw.get("montecarlo", {}), "montecarlo", source)
+    trials, dists = _montecarlo(mc_raw, source)
+    if not grid and not dists and "margin" not in raw:
+        raise ConfigError(source, "grid", "a sweep needs a non-empty [grid], [montecarlo] or [margin]")
+    criterion = _criterion(_table(raw.get("pass", {}), "pass", source), source)
+    margin = _margin(_table(raw.get("margin", {}), "margin", source), source)
+    sweep = Sweep(
+        name=str(raw.get("name", path.stem)),
+        source=path,
+        base=base,
+        seed=seed,
+        common=common,
+        controllers=controllers,
+        grid=grid,
+        montecarlo_trials=trials,
+        montecarlo=dists,
+        criterion=criterion,
+        margin=margin,
+    )
+    _check_keys(sweep)
+    return sweep
+
+
+def trials(sweep: Sweep) -> list[Trial]:
+    """Every trial: the grid's points, then the Monte Carlo draws, for each controller.
+
+    Seeds come from ``numpy.random.SeedSequence(sweep.seed)`` spawned by the trial index, and the
+    Monte Carlo draws from that same per-trial sequence, so results do not depend on order or workers.
+    """
+    points: list[tuple[str, dict[str, Any]]] = []
+    if sweep.grid:
+        keys = list(sweep.grid)
+        for values in itertools.product(*(sweep.grid[k] for k in keys)):
+            chosen = dict(zip(keys, values, strict=True))
+            params = {real: v for k, v in chosen.items() for real in linked(k)}
+            points.append((", ".join(f"{_short(k)}={_fmt(v)}" for k, v in chosen.items()), params))
+    out: list[Trial] = []
+    index = 0
+    for name in sweep.controllers:
+        for level, params in points:
+            out.append(Trial(index, name, level, params, _seed(sweep.seed, index)))
+            index += 1
+    for draw in range(sweep.montecarlo_trials):
+        rng = np.random.default_rng(np.random.SeedSequence(sweep.seed, spawn_key=(1, draw)))
+        params = {real: value for k, d in sweep.montecarlo.items() for value in [d.draw(rng)] for real in linked(k)}
+        for name in sweep.controllers:
+            out.append(Trial(index, name, "montecarlo", params, _seed(sweep.seed, index)))
+            index += 1
+    return out
+
+
+def linked(key: str) -> list[str]:
+    """The real keys of a sweep key: "a+b" sets both a and b to the same value."""
+    return [k.strip() for k in key.split("+")]
+
+
+def _seed(sweep_seed: int, index: int) -> int:
+    return int(np.random.SeedSequence(sweep_seed, spawn_key=(0, index)).generate_state(1)[0])
+
+
+def _table(value: Any, key: str, source: str) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise ConfigError(source, key, f"expected a table, got {type(value).__name__}")
+    return value
+
+
+def _grid(raw: dict[str, Any], source: str) -> dict[str, list[Any]]:
+    for key, values in raw.items():
+        if not isinstance(values, list) or not values:
+            raise ConfigError(source, f"grid.{key}", "expected a non-empty list of values")
+    return raw
+
+
+def _montecarlo(raw: dict[str, Any], source: str) -> tuple[int, dict[str, Distribution]]:
+    unknown = sorted(set(raw) - {"trials", "keys"})
+    if unknown:
+        raise ConfigError(source, f"montecarlo.{unknown[0]}", "unknown key; valid keys: keys, trials")
+    n = raw.get("trials", 0)
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        raise ConfigError(source, "montecarlo.trials", f"expected an integer >= 0, got {n!r}")
+    dists = {}
+    for key, spec in _table(raw.get("keys", {}), "montecarlo.keys", source).items():
+        where = f"montecarlo.keys.{key}"
+        spec = _table(spec, where, source)
+        kind = spec.get("dist")
+        if kind not in DISTRIBUTIONS:
+            raise ConfigError(source, f"{where}.dist", f"expected one of {', '.join(DISTRIBUTIONS)}, got {kind!r}")
+        a_name, b_name = DISTRIBUTIONS[kind]
+        extra = sorted(set(spec) - {"dist", a_name, b_name})
+        if extra or a_name not in spec or b_name not in spec:
+            raise ConfigError(source, where, f"{kind} takes dist, {a_name} and {b_name}")
+        a, b = np.asarray(spec[a_name], dtype=float), np.asarray(spec[b_name], dtype=float)
+        if a.shape != b.shape or not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+            raise ConfigError(source, where, f"{a_name} and {b_name} must be finite and of the same shape")
+        if kind == "uniform" and not np.all(a < b):
+            raise ConfigError(source, where, f"low must be below high, got {spec['low']} and {spec['high']}")
+        if kind == "normal" and not np.all(b > 0):
+            raise ConfigError(source, where, f"std must be > 0, got {spec['std']}")
+        dists[key] = Distribution(kind, spec[a_name], spec[b_name])
+    if dists and n == 0:
+        raise ConfigError(source, "montecarlo.trials", "must be > 0 when montecarlo.keys are given")
+    return n, dists
+
+
+def _criterion(raw: dict[str, Any], source: str) -> PassCriterion:
+    unknown = sorted(set(raw) - {"final_position_error"})
+    if unknown:
+        raise ConfigError(source, f"pass.{unknown[0]}", "unknown key; valid keys: final_position_error")
+    bound = raw.get("final_position_error", 0.05)
+    if isinstance(bound, bool) or not isinstance(bound, int | float) or not bound > 0:
+        raise ConfigError(source, "pass.final_position_error", f"expected a number > 0, got {bound!r}")
+    return PassCriterion(float(bound))
+
+
+def _margin(raw: dict[str, Any], source: str) -> dict[str, MarginSpec]:
+    out = {}
+    for key, spec in raw.items():
+        where = f"margin.{key}"
+        spec = _table(spec, where, source)
+        names = {"nominal", "low", "high", "resolution"}
+        if set(spec) != names or not all(
+            isinstance(spec[n], int | float) and not isinstance(spec[n], bool) for n in names
+        ):
+            raise ConfigError(source, where, "expected numbers nominal, low, high and resolution")
+        m = MarginSpec(*(float(spec[n]) for n in ("nominal", "low", "high", "resolution")))
+        if not (m.low <= m.nominal <= m.high and m.low < m.high and m.resolution > 0):
+            raise ConfigError(source, where, "need low <= nominal <= high, low < high and resolution > 0")
+        out[key] = m
+    return out
+
+
+def _check_keys(sweep: Sweep) -> None:
+    """Apply every override a trial can receive to the base config, so that bad keys fail now."""
+    source = str(sweep.source)
+    base_raw = tomllib.loads(sweep.base.read_text(encoding="utf-8"))
+    base_raw.setdefault("name", sweep.base.stem)
+    probes: list[tuple[str, dict[str, Any]]] = [("set", sweep.common)]
+    probes += [(f"controllers.{n}", o) for n, o in sweep.controllers.items()]
+    probes += [(f"grid.{k}", dict.fromkeys(linked(k), v)) for k, values in sweep.grid.items() for v in values]
+    probes += [(f"montecarlo.keys.{k}", dict.fromkeys(linked(k), d.a)) for k, d in sweep.montecarlo.items()]
+    probes += [(f"margin.{k}", dict.fromkeys(linked(k), m.low)) for k, m in sweep.margin.items()]
+    probes += [(f"margin.{k}", dict.fromkeys(linked(k), m.high)) for k, m in sweep.margin.items()]
+    for where, overrides in probes:
+        raw = _deepcopy(base_raw)
+        try:
+            for key, value in {**sweep.common, **overrides}.items():
+                apply_override(raw, f"{key}={_literal(value)}")
+            config_from_dict(raw, str(sweep.base))
+        except ConfigError as exc:
+            raise ConfigError(source, where, f"{exc.key}: {exc.problem}" if exc.key else exc.problem) from None
+
+
+def _deepcopy(raw: dict[str, Any]) -> dict[str, Any]:
+    return {k: _deepcopy(v) if isinstance(v, dict) else v for k, v in raw.items()}
+
+
+def _literal(value: Any) -> str:
+    """A TOML literal for an override value."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_literal(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {_literal(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, float):
+        return repr(float(value))
+    return str(value)
+
+
+def _short(key: str) -> str:
+    return "+".join(k.rsplit(".", 1)[-1] for k in linked(key))
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, list):
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    return str(value)

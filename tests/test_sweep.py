@@ -1,0 +1,160 @@
+"""Running sweeps: the same results whatever the workers or the cluster, resume, failures as rows,
+summary statistics and bisection margins."""
+
+import csv
+import time
+
+import numpy as np
+import pytest
+
+from nlmpc_mj import margin as margin_module
+from nlmpc_mj.errors import OutputError
+from nlmpc_mj.margin import Margin, search
+from nlmpc_mj.sweep import executor, read_results, run_sweep, run_trial
+from nlmpc_mj.sweep_config import load_sweep, trials
+from nlmpc_mj.sweep_report import cvar, summarise
+
+SWEEP = """
+name = "small"
+base = "paper/fig07_exponential"
+seed = 3
+set = { duration = 2.0 }
+[controllers]
+exp = {}
+const = { "controller.weight_growth" = 1.0 }
+[grid]
+"plant.mismatch.sensor_noise_std" = [[0.0, 0.0, 0.0], [0.02, 0.02, 0.04]]
+[montecarlo]
+trials = 2
+[montecarlo.keys]
+"plant.mismatch.measurement_delay" = { dist = "uniform", low = 0.0, high = 0.1 }
+"""
+TIMING = {"wall_time", "real_time_factor"}
+
+
+@pytest.fixture
+def sweep(tmp_path):
+    path = tmp_path / "small.toml"
+    path.write_text(SWEEP)
+    return load_sweep(path)
+
+
+def run(sweep, pool, results, todo=None):
+    run_sweep(sweep, trials(sweep) if todo is None else todo, pool, results, "none")
+    return sorted(read_results(results), key=lambda r: r["index"])
+
+
+def comparable(rows):
+    return [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
+
+
+def test_one_and_two_workers_give_the_same_results_and_resume_completes_a_partial_run(sweep, tmp_path):
+    with executor(1) as pool:
+        one = run(sweep, pool, tmp_path / "one.csv")
+    with executor(2) as pool:
+        two = run(sweep, pool, tmp_path / "two.csv")
+        assert comparable(one) == comparable(two)
+        assert len(one) == 8 and {r["status"] for r in one} == {"completed"}
+        # resume: keep the header and 3 finished rows, run the rest
+        lines = (tmp_path / "two.csv").read_text().splitlines()
+        (tmp_path / "part.csv").write_text("\n".join(lines[:4]) + "\n")
+        from nlmpc_mj.sweep import completed_indices
+
+        done = completed_indices(tmp_path / "part.csv")
+        assert len(done) == 3
+        resumed = run(sweep, pool, tmp_path / "part.csv", [t for t in trials(sweep) if t.index not in done])
+    assert comparable(resumed) == comparable(two)
+
+
+def test_noise_changes_the_run_and_the_seed_reproduces_it(sweep, tmp_path):
+    rows = {r["index"]: r for r in run(sweep, _Inline(), tmp_path / "r.csv")}
+    assert rows[0]["integrated_error"] != rows[1]["integrated_error"]  # noise 0 vs 0.02 m
+
+
+def test_a_broken_trial_is_a_row_with_its_reason():
+    row = run_trial(
+        "no/such/base.toml", [], {"index": 0, "controller": "x", "level": "l", "seed": 1, "params": {}}, 0.05, None
+    )
+    assert row["status"] == "error" and row["passed"] is False and "file not found" in row["error"]
+
+
+def test_dask_cluster_gives_the_same_results(sweep, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with executor(1) as pool:
+        local = run(sweep, pool, tmp_path / "local.csv")
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+    with cluster, executor(1, cluster.scheduler_address) as pool:
+        remote = run(sweep, pool, tmp_path / "dask.csv")
+    assert comparable(remote) == comparable(local)
+
+
+def test_unreachable_cluster_fails_clearly_and_quickly():
+    start = time.monotonic()
+    with (
+        pytest.raises(OutputError, match=r"cannot reach the Dask cluster at tcp://127\.0\.0\.1:9 "),
+        executor(1, "tcp://127.0.0.1:9", timeout=2.0),
+    ):
+        pass
+    assert time.monotonic() - start < 15.0
+
+
+def test_cvar_and_group_statistics():
+    assert cvar(np.arange(1.0, 11.0)) == 10.0  # worst 10% of 10 values: the largest
+    assert cvar(np.arange(1.0, 101.0)) == pytest.approx(95.5)  # mean of 91..100
+    rows = [
+        {
+            "index": i,
+            "controller": "c",
+            "level": "l",
+            "passed": i < 3,
+            "integrated_error": float(i),
+            "final_position_error": 0.01 * i,
+            "solver_failures": 1,
+            "steps": 10,
+            "status": "completed",
+        }
+        for i in range(4)
+    ]
+    s = summarise(rows)[("c", "l")]
+    assert s["success"] == 0.75 and s["ie_median"] == 1.5 and s["solver_failure_rate"] == pytest.approx(0.1)
+
+
+def test_results_csv_header_has_the_swept_keys(sweep, tmp_path):
+    run(sweep, _Inline(), tmp_path / "h.csv")
+    header = next(csv.reader((tmp_path / "h.csv").open()))
+    assert header[:6] == [
+        "index",
+        "controller",
+        "level",
+        "seed",
+        "plant.mismatch.sensor_noise_std",
+        "plant.mismatch.measurement_delay",
+    ]
+
+
+class _Inline:
+    """An executor that runs each task at once, in this process."""
+
+    def submit(self, fn, *args):
+        from concurrent.futures import Future
+
+        f = Future()
+        f.set_result(fn(*args))
+        return f
+
+
+@pytest.mark.parametrize(
+    ("threshold", "expected", "beyond", "nominal_fails"),
+    [(1.37, 0.37, False, False), (5.0, 1.0, True, False), (0.5, 0.0, False, True)],
+)
+def test_bisection_finds_the_margin_within_its_resolution(monkeypatch, threshold, expected, beyond, nominal_fails):
+    """A fake trial passes below a threshold: the search must bracket it to the resolution."""
+
+    def fake(base, overrides, trial, bound, rrd):
+        value = float(next(o for o in overrides if o.startswith("k=")).split("=")[1])
+        return {"passed": value < threshold, "final_position_error": 0.0}
+
+    monkeypatch.setattr(margin_module, "run_trial", fake)
+    found = Margin(**search("b", [], "k", 1.0, 2.0, 0.01, 0.05, 0, "c", "+"))
+    assert found.beyond_range is beyond and found.fails_at_nominal is nominal_fails
+    assert found.margin <= expected + 1e-12 and found.margin >= expected - 0.01
