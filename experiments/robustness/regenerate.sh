@@ -13,6 +13,7 @@ for file in experiments/robustness/*.toml; do
   nlmpc-mj sweep "$file" --out "runs/robustness/$name" --workers "$workers" --rrd none
   mkdir -p "$results/$name"
   cp "runs/robustness/$name/summary.md" "$results/$name/summary.md"
+  cp runs/robustness/"$name"/*.png "$results/$name/" 2>/dev/null || true
   if grep -q '^\[margin\]' "$file"; then
     nlmpc-mj margin "$file" --out "runs/robustness/${name}_margins" --workers "$workers"
     cp "runs/robustness/${name}_margins/margins.md" "$results/$name/margins.md"
