@@ -158,3 +158,41 @@ def test_bisection_finds_the_margin_within_its_resolution(monkeypatch, threshold
     found = Margin(**search("b", [], "k", 1.0, 2.0, 0.01, 0.05, 0, "c", "+"))
     assert found.beyond_range is beyond and found.fails_at_nominal is nominal_fails
     assert found.margin <= expected + 1e-12 and found.margin >= expected - 0.01
+
+
+def test_rrd_failed_keeps_exactly_the_failed_trials_recordings(sweep, tmp_path):
+    run_sweep(sweep, trials(sweep), _Inline(), tmp_path / "r.csv", "failed")
+    rows = read_results(tmp_path / "r.csv")
+    kept = {p.name for p in (tmp_path / "rrd").iterdir()}
+    failed = {f"small-{r['index']:05d}-{r['controller']}.rrd" for r in rows if r["passed"] is not True}
+    assert kept == failed and 0 < len(failed) < len(rows)
+
+
+def test_cli_sweep_writes_results_and_summary_and_refuses_to_overwrite(tmp_path):
+    import subprocess
+    import sys
+
+    path = tmp_path / "small.toml"
+    path.write_text(SWEEP)
+    cmd = [
+        sys.executable,
+        "-m",
+        "nlmpc_mj.cli",
+        "sweep",
+        str(path),
+        "--out",
+        str(tmp_path / "out"),
+        "--workers",
+        "2",
+        "--rrd",
+        "none",
+    ]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert len(read_results(tmp_path / "out" / "results.csv")) == 8
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    assert "| exp | sensor_noise_std=[0, 0, 0] | 1 |" in summary and "| const | montecarlo | 2 |" in summary
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 2 and "use --resume" in again.stderr
+    resumed = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0 and len(read_results(tmp_path / "out" / "results.csv")) == 8
