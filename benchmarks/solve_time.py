@@ -3,8 +3,11 @@
 Run: python benchmarks/solve_time.py [--repeats N] [--json FILE]
 
 Each configuration is run in closed loop on the ideal plant `repeats` times; the per-solve wall
-times of all repeats are pooled. Printed: build time (controller construction, median over
-repeats), median / p95 / max solve time, solver failures, and the closed-loop real-time factor.
+times of all repeats are pooled. Printed: build time (controller construction, including the jit
+compile; there is no cache, so cold and warm are the same), median / p95 / p99 / max solve time,
+solver failures, the closed-loop real-time factor, the largest state difference against the IPOPT
+closed loop, and the integrated error (RTI's loss shows there). Last, the real-time factor of fig. 7 in
+MuJoCo with the recording on.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nlmpc_mj import load_config
+from nlmpc_mj import load_config, run_experiment
 from nlmpc_mj.controllers import make_controller
 from nlmpc_mj.loggers import NullLogger
 from nlmpc_mj.loop import simulate
@@ -25,13 +28,19 @@ from nlmpc_mj.references import make_reference
 
 PAPER = Path(__file__).resolve().parent.parent / "experiments" / "paper"
 EXPERIMENTS = ["fig07_exponential", "fig11_tracking_exponential"]
-SOLVERS = ["ipopt", "sqp"]
+SOLVERS = {  # name: overrides
+    "ipopt": ['controller.solver="ipopt"'],
+    "sqp": ['controller.solver="sqp"'],
+    "sqp+jit": ['controller.solver="sqp"', "controller.jit=true"],
+    "rti": ['controller.solver="rti"'],
+}
 TRANSCRIPTIONS = ["single_shooting", "multiple_shooting"]
 
 
 def bench(stem: str, solver: str, transcription: str, repeats: int) -> dict[str, object]:
-    cfg = load_config(
-        PAPER / f"{stem}.toml", [f"controller.solver={solver}", f"controller.transcription={transcription}"]
+    cfg = load_config(PAPER / f"{stem}.toml", [*SOLVERS[solver], f"controller.transcription={transcription}"])
+    reference_run = run_experiment(
+        load_config(PAPER / f"{stem}.toml", [*SOLVERS["ipopt"], f"controller.transcription={transcription}"])
     )
     builds, solves, rtfs, failures = [], [], [], 0
     for _ in range(repeats):
@@ -44,6 +53,7 @@ def bench(stem: str, solver: str, transcription: str, repeats: int) -> dict[str,
         rtfs.append(result.metrics["real_time_factor"])
         failures += result.metrics["solver_failures"]
     s = np.array(solves)
+    ipopt_ie = reference_run.metrics["integrated_error"]
     return {
         "experiment": stem,
         "solver": solver,
@@ -56,7 +66,25 @@ def bench(stem: str, solver: str, transcription: str, repeats: int) -> dict[str,
         "max_ms": float(np.max(s)),
         "failures": failures,
         "real_time_factor": float(np.median(rtfs)),
+        "max_state_diff_vs_ipopt": float(np.max(np.abs(result.poses - reference_run.poses))),
+        "integrated_error": float(result.metrics["integrated_error"]),
+        "integrated_error_ipopt": float(ipopt_ie),
     }
+
+
+def mujoco_rtf_with_recording(repeats: int) -> float:
+    """Median closed-loop real-time factor of fig. 7 in MuJoCo, recording to a temporary .rrd."""
+    import tempfile
+
+    from nlmpc_mj.loggers.rerun_logger import RerunLogger, Sink
+
+    cfg = load_config(PAPER.parent / "mujoco" / "fig07_exponential.toml")
+    rtfs = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(repeats):
+            logger = RerunLogger(Sink(save=Path(tmp) / f"r{i}.rrd"))
+            rtfs.append(run_experiment(cfg, logger).metrics["real_time_factor"])
+    return float(np.median(rtfs))
 
 
 def main() -> None:
@@ -73,13 +101,17 @@ def main() -> None:
         ("max ms", "max_ms", ".3f"),
         ("fails", "failures", "d"),
         ("RTF", "real_time_factor", ".1f"),
+        ("dx ipopt", "max_state_diff_vs_ipopt", ".1e"),
+        ("IE", "integrated_error", ".4f"),
     ]
-    print(f"{'experiment':28s} {'solver':6s} {'transcription':18s} " + " ".join(f"{c[0]:>10s}" for c in columns))
+    print(f"{'experiment':28s} {'solver':8s} {'transcription':18s} " + " ".join(f"{c[0]:>10s}" for c in columns))
     for r in rows:
         cells = " ".join(f"{r[key]:>10{fmt}}" for _, key, fmt in columns)
-        print(f"{r['experiment']:28s} {r['solver']:6s} {r['transcription']:18s} {cells}")
+        print(f"{r['experiment']:28s} {r['solver']:8s} {r['transcription']:18s} {cells}")
+    rtf = mujoco_rtf_with_recording(args.repeats)
+    print(f"fig07 in MuJoCo with the recording, default solver: closed-loop real-time factor {rtf:.1f} (median)")
     if args.json:
-        args.json.write_text(json.dumps(rows, indent=2) + "\n")
+        args.json.write_text(json.dumps({"rows": rows, "mujoco_fig07_rtf_with_recording": rtf}, indent=2) + "\n")
 
 
 if __name__ == "__main__":

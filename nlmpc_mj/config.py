@@ -13,7 +13,7 @@ Matrix = tuple[tuple[float, ...], ...]
 """A square matrix, row-major. TOML accepts a scalar (times identity), a diagonal or full rows."""
 
 ControllerType = Literal["nlmpc", "linearised", "samson", "astolfi"]
-SolverName = Literal["ipopt", "sqp"]
+SolverName = Literal["sqp", "ipopt", "rti"]
 Transcription = Literal["single_shooting", "multiple_shooting"]
 Discretisation = Literal["exact", "rk4"]
 
@@ -70,7 +70,14 @@ class ControllerConfig:
     )
     solver: SolverName = field(
         default="sqp",
-        metadata=doc("NLP solver: sqp (sqpmethod, Gauss-Newton Hessian, qrqp; as the paper) or ipopt."),
+        metadata=doc(
+            "sqp (sqpmethod, Gauss-Newton Hessian, qrqp; as the paper), ipopt (exact Hessian, the "
+            "reference), or rti (one Gauss-Newton SQP iteration per sample, real-time iteration)."
+        ),
+    )
+    jit: bool = field(
+        default=False,
+        metadata=doc("Compile the solver's functions with the C compiler (CasADi jit); falls back if none."),
     )
     transcription: Transcription = field(
         default="single_shooting",

@@ -83,7 +83,7 @@ def _lit(v):
         (["initial_state=[0.0, nan, 0.0]"], "initial_state", "must be finite"),
         (["initial_state=[0.0, 0.0]"], "initial_state", "expected a list of 3 numbers"),
         (["controller.weight_growth=inf"], "controller.weight_growth", "must be finite"),
-        (['controller.solver="fmincon"'], "controller.solver", "valid: ipopt, sqp"),
+        (['controller.solver="fmincon"'], "controller.solver", "valid: sqp, ipopt, rti"),
         (["controller.Q=[1.0, -1.0, 1.0]"], "controller.Q", "positive semi-definite"),
         (["controller.terminal_constraint=1"], "controller.terminal_constraint", "expected true or false"),
         (['reference.type="square"'], "reference.type", "unknown type"),

@@ -28,8 +28,9 @@ class Nlmpc:
         self.dt = float(cfg.dt)
         self.reference = reference
         self.problem = build_nlp(cfg)
-        hess = gauss_newton_hessian(self.problem) if cfg.solver == "sqp" else None
-        self.solver = nlp_solver(self.problem.nlp, cfg.solver, cfg.max_iter, hess)
+        pb = self.problem
+        hess = gauss_newton_hessian(pb) if cfg.solver in ("sqp", "rti") else None
+        self.solver = nlp_solver(pb.nlp, cfg.solver, cfg.max_iter, hess, cfg.jit)
         self.u_prev = np.asarray(initial_input, dtype=float).copy()
         self.plan = PlanBuffer(cfg.m, self.u_prev)
         self._steps = np.arange(1, cfg.prediction_horizon + 1) * self.dt
@@ -44,7 +45,7 @@ class Nlmpc:
             sol = self.solver(x0=guess, p=params, lbx=pb.lbx, ubx=pb.ubx, lbg=pb.lbg, ubg=pb.ubg)
             stats = _stats(self.solver)
             gap = violation(sol["x"], sol["g"], pb.lbx, pb.ubx, pb.lbg, pb.ubg)
-            ok = succeeded(stats, gap) and bool(np.all(np.isfinite(np.asarray(sol["x"]))))
+            ok = succeeded(stats, gap, rti=self.cfg.solver == "rti") and bool(np.all(np.isfinite(np.asarray(sol["x"]))))
             w, cost = sol["x"], float(sol["f"])
         except RuntimeError as exc:  # an evaluation error inside CasADi: a failed solve, not a crash
             stats, ok, w, cost = {"return_status": f"error: {exc}".splitlines()[0]}, False, guess, np.nan
