@@ -133,6 +133,10 @@ def _sweep(args: argparse.Namespace) -> int:
         raise ConfigError("--workers", "", f"must be >= 1, got {args.workers}")
     out = prepare_output_dir(args.out if args.out is not None else Path("runs") / sweep.name)
     every = trials(sweep)
+    if not every:
+        raise ConfigError(
+            str(args.sweep), "grid", "no [grid] or [montecarlo] trials; for [margin] use 'nlmpc-mj margin'"
+        )
     results = out / "results.csv"
     if results.exists() and not args.resume:
         raise OutputError(f"{results}: exists; use --resume to continue it or choose another --out")
@@ -148,9 +152,8 @@ def _sweep(args: argparse.Namespace) -> int:
         bar.update(1)
 
     with _stop_on_signals() as should_stop, executor(args.workers, args.cluster) as pool:
-        del should_stop  # a signal interrupts the wait; finished trials are already in results.csv
-        try:
-            run_sweep(sweep, todo, pool, results, args.rrd, progress)
+        try:  # a signal stops the sweep after the trial in hand; finished rows are already written
+            run_sweep(sweep, todo, pool, results, args.rrd, progress, should_stop)
         except KeyboardInterrupt:
             bar.close()
             print(f"interrupted; {results} holds the finished trials; continue with --resume", file=sys.stderr)
@@ -172,6 +175,8 @@ def _margin(args: argparse.Namespace) -> int:
     from nlmpc_mj.sweep_config import load_sweep
 
     sweep = load_sweep(args.sweep)
+    if args.workers < 1:
+        raise ConfigError("--workers", "", f"must be >= 1, got {args.workers}")
     if not sweep.margin:
         raise ConfigError(str(args.sweep), "margin", "no [margin] table: nothing to search")
     out = prepare_output_dir(args.out if args.out is not None else Path("runs") / f"{sweep.name}_margins")
@@ -215,10 +220,12 @@ def _run(args: argparse.Namespace) -> int:
     from nlmpc_mj.loop import run_experiment
     from nlmpc_mj.outputs import prepare_output_dir, prepare_output_file, write_outputs
 
+    if args.no_rrd and (args.save is not None or args.spawn or args.connect):
+        raise ConfigError("--no-rrd", "", "contradicts --save, --spawn and --connect; give one or the other")
     cfg = load_config(resolve_experiment(args.config), args.overrides)
     out = prepare_output_dir(args.out if args.out is not None else Path("runs") / cfg.name)
     logger = None
-    if not args.no_rrd or args.spawn or args.connect:
+    if not args.no_rrd:
         from nlmpc_mj.loggers.rerun_logger import RerunLogger, Sink
 
         if args.spawn:

@@ -142,7 +142,8 @@ def executor(workers: int, cluster: str | None = None, timeout: float = 10.0) ->
     try:
         import multiprocessing
 
-        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_ignore_sigint) as pool:
             yield pool
     finally:
         for k, v in saved.items():
@@ -152,12 +153,25 @@ def executor(workers: int, cluster: str | None = None, timeout: float = 10.0) ->
                 os.environ[k] = v
 
 
+def _ignore_sigint() -> None:
+    """Workers leave Ctrl-C to the main process, which stops the sweep and keeps finished rows."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def completed_indices(results: Path) -> set[int]:
-    """Trial indices already in a results.csv (for --resume)."""
+    """Trial indices already finished in a results.csv (for --resume); interrupted rows are rerun."""
     if not results.exists():
         return set()
     with results.open(newline="") as handle:
-        return {int(row["index"]) for row in csv.DictReader(handle) if row.get("index", "").isdigit()}
+        return {
+            int(row["index"])
+            for row in csv.DictReader(handle)
+            if row.get("index", "").isdigit()
+            and row.get("status") != "interrupted"
+            and not row.get("error", "").startswith("worker failed")
+        }
 
 
 def run_sweep(
@@ -167,10 +181,12 @@ def run_sweep(
     results: Path,
     rrd_mode: str = "failed",
     progress: Callable[[dict[str, Any]], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
 ) -> list[dict[str, Any]]:
     """Run ``todo`` on ``pool``, appending each finished row to ``results`` at once.
 
-    An interrupted sweep loses only the trials in flight. With ``rrd_mode`` "failed", every trial
+    An interrupted sweep (KeyboardInterrupt, or ``should_stop`` turning True) loses only the trials in
+    flight: pending trials are cancelled and KeyboardInterrupt is raised. With ``rrd_mode`` "failed", every trial
     records and the passing trials' recordings are deleted; "all" keeps them; "none" records nothing.
     """
     header = columns(sweep)
@@ -212,13 +228,16 @@ def run_sweep(
                         "passed": False,
                         "error": f"worker failed: {type(exc).__name__}: {exc}",
                     }
-                writer.writerow({k: _cell(row.get(k)) for k in header})
-                handle.flush()
+                if row.get("status") != "interrupted":  # an interrupted trial is not a result
+                    writer.writerow({k: _cell(row.get(k)) for k in header})
+                    handle.flush()
                 if rrd_mode == "failed" and row.get("passed"):
                     Path(rrd_dir / f"{sweep.name}-{trial.index:05d}-{trial.controller}.rrd").unlink(missing_ok=True)
                 rows.append(row)
                 if progress is not None:
                     progress(row)
+                if should_stop is not None and should_stop():
+                    raise KeyboardInterrupt
         except KeyboardInterrupt:
             for future in futures:
                 future.cancel()

@@ -166,6 +166,8 @@ def load_sweep(path: str | Path) -> Sweep:
         margin=margin,
     )
     _check_keys(sweep)
+    _check_overlaps(sweep)
+    _check_draws(sweep)
     return sweep
 
 
@@ -237,7 +239,12 @@ def _montecarlo(raw: dict[str, Any], source: str) -> tuple[int, dict[str, Distri
         extra = sorted(set(spec) - {"dist", a_name, b_name})
         if extra or a_name not in spec or b_name not in spec:
             raise ConfigError(source, where, f"{kind} takes dist, {a_name} and {b_name}")
-        a, b = np.asarray(spec[a_name], dtype=float), np.asarray(spec[b_name], dtype=float)
+        try:
+            a, b = np.asarray(spec[a_name], dtype=float), np.asarray(spec[b_name], dtype=float)
+        except (TypeError, ValueError):
+            raise ConfigError(
+                source, where, f"{a_name} and {b_name} must be numbers or equal-length lists of numbers"
+            ) from None
         if a.shape != b.shape or not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
             raise ConfigError(source, where, f"{a_name} and {b_name} must be finite and of the same shape")
         if kind == "uniform" and not np.all(a < b):
@@ -296,6 +303,42 @@ def _check_keys(sweep: Sweep) -> None:
             config_from_dict(raw, str(sweep.base))
         except ConfigError as exc:
             raise ConfigError(source, where, f"{exc.key}: {exc.problem}" if exc.key else exc.problem) from None
+
+
+def _check_overlaps(sweep: Sweep) -> None:
+    """A key set by a controller or [set] must not also be swept (the sweep would silently win), and
+    seeds are derived per trial."""
+    source = str(sweep.source)
+    swept = {real for k in [*sweep.grid, *sweep.montecarlo, *sweep.margin] for real in linked(k)}
+    for where, table in [("set", sweep.common), *((f"controllers.{n}", o) for n, o in sweep.controllers.items())]:
+        for key in table:
+            if key == "seed":
+                raise ConfigError(source, f"{where}.seed", "seeds are derived per trial from the sweep's seed")
+            if key in swept:
+                raise ConfigError(source, f"{where}.{key}", "is also swept ([grid], [montecarlo] or [margin])")
+    if "seed" in swept:
+        raise ConfigError(source, "grid.seed", "seeds are derived per trial from the sweep's seed")
+
+
+def _check_draws(sweep: Sweep) -> None:
+    """Every Monte Carlo draw must give a valid config (e.g. a normal draw can go negative)."""
+    if not sweep.montecarlo:
+        return
+    source = str(sweep.source)
+    base_raw = tomllib.loads(sweep.base.read_text(encoding="utf-8"))
+    base_raw.setdefault("name", sweep.base.stem)
+    first = next(iter(sweep.controllers))
+    for trial in (t for t in trials(sweep) if t.level == "montecarlo" and t.controller == first):
+        raw = _deepcopy(base_raw)
+        try:
+            for item in trial.overrides(sweep):
+                apply_override(raw, item)
+            config_from_dict(raw, str(sweep.base))
+        except ConfigError as exc:
+            key = next((k for k in sweep.montecarlo if exc.key in linked(k)), exc.key)
+            raise ConfigError(
+                source, f"montecarlo.keys.{key}", f"trial {trial.index} draws an invalid value: {exc.problem}"
+            ) from None
 
 
 def _deepcopy(raw: dict[str, Any]) -> dict[str, Any]:

@@ -105,7 +105,7 @@ def figures(sweep: Sweep, rows: list[dict[str, Any]]) -> dict[str, bytes]:
         axes[0].legend(fontsize=8)
         fig.suptitle(f"{sweep.name}: {key}")
         out[f"{key.rsplit('.', 1)[-1]}.png"] = _png(fig)
-    elif len(keys) == 2:
+    elif len(keys) == 2 and all(np.isfinite(_num(r[k])) for r in grid_rows for k in keys):
         a, b = keys
         xs = sorted({_num(r[a]) for r in grid_rows})
         ys = sorted({_num(r[b]) for r in grid_rows})

@@ -300,3 +300,48 @@ def test_connect_streams_the_run_and_its_blueprint_to_a_running_viewer(tmp_path)
     assert rec.store_id.endswith("fig04_astolfi-seed0-trial0")
     assert rec.timelines[0].name == "sim_time" and rec.timelines[0].end == 2_000_000_000
     assert {v.name for v in state.views} >= {"States x, y, theta and references", "Events"}
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [["plant.mismatch.computation_delay=0.1"], ['controller.type="samson"', "duration=3.0"]],
+    ids=["computation-delay", "feedback-law-at-physics-rate"],
+)
+def test_plant_rate_data_is_decimated_over_the_whole_run_and_consistent(tmp_path, overrides):
+    cfg = load_config(MUJOCO / "fig07_exponential.toml", overrides)
+    run_experiment(cfg, RerunLogger(Sink(save=tmp_path / "r.rrd")))
+    data = read(tmp_path / "r.rrd")
+    arrows = [rb for rb in data["/xy/robot"] if "Arrows3D:origins" in rb.schema.names]
+    origins = np.array([o[0] for rb in arrows for o in rb.column("Arrows3D:origins").to_pylist()])
+    bodies = [rb for rb in data["/robot3d/bodies/chassis"] if "sim_time" in rb.schema.names and rb.num_rows > 1]
+    chassis = np.array(
+        [
+            t[0] if isinstance(t[0], list) else t
+            for rb in bodies
+            for t in rb.column("Transform3D:translation").to_pylist()
+        ]
+    )
+    expected = int(cfg.duration / cfg.plant.timestep) // 17  # 30 Hz at 2 ms: every 17th step
+    assert len(origins) == expected == len(chassis)
+    np.testing.assert_allclose(origins[:, :2], chassis[:, :2], atol=1e-12)
+
+
+def test_no_rrd_contradicting_save_is_an_error(tmp_path):
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "nlmpc_mj.cli",
+            "run",
+            "--no-rrd",
+            "--save",
+            str(tmp_path / "x.rrd"),
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2 and "contradicts" in proc.stderr
+    assert not (tmp_path / "o").exists() and not (tmp_path / "x.rrd").exists()

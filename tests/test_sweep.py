@@ -2,6 +2,7 @@
 summary statistics and bisection margins."""
 
 import csv
+import os
 import time
 
 import numpy as np
@@ -196,3 +197,44 @@ def test_cli_sweep_writes_results_and_summary_and_refuses_to_overwrite(tmp_path)
     assert again.returncode == 2 and "use --resume" in again.stderr
     resumed = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0 and len(read_results(tmp_path / "out" / "results.csv")) == 8
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_stops_the_sweep_keeping_finished_rows_and_resume_finishes_it(tmp_path, sig):
+    import signal
+    import subprocess
+    import sys
+
+    path = tmp_path / "long.toml"
+    path.write_text(SWEEP.replace("trials = 2", "trials = 400"))
+    cmd = [
+        sys.executable,
+        "-m",
+        "nlmpc_mj.cli",
+        "sweep",
+        str(path),
+        "--out",
+        str(tmp_path / "out"),
+        "--workers",
+        "2",
+        "--rrd",
+        "none",
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    results = tmp_path / "out" / "results.csv"
+    deadline = time.monotonic() + 120
+    while (not results.exists() or len(results.read_text().splitlines()) < 20) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    # like Ctrl-C in a terminal, SIGINT goes to the whole process group (the workers ignore it)
+    if sig == "SIGINT":
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    rows = read_results(results)
+    assert 0 < len(rows) < 804 and {r["status"] for r in rows} <= {"completed", "failed"}
+    resumed = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=600)
+    assert resumed.returncode == 0, resumed.stderr
+    final = read_results(results)
+    assert sorted(r["index"] for r in final) == list(range(804))

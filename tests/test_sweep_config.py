@@ -102,6 +102,25 @@ def test_linked_keys_set_both(tmp_path):
             "must be > 0",
         ),
         ('base = "paper/fig07_exponential"', 'base = "nowhere.toml"', "", "file not found"),
+        (
+            "low = 0.0, high = 0.05",
+            'low = "abc", high = 0.05',
+            "montecarlo.keys.plant.mismatch.measurement_delay",
+            "must be numbers",
+        ),
+        (
+            "mean = [0.01, 0.01, 0.01], std = [0.001, 0.001, 0.001]",
+            "mean = [0.0, 0.0, 0.0], std = [0.01, 0.01, 0.01]",
+            "montecarlo.keys.plant.mismatch.sensor_noise_std",
+            "draws an invalid value",
+        ),
+        (
+            'b = { "controller.weight_growth" = 1.0 }',
+            'b = { "plant.mismatch.measurement_delay" = 0.01 }',
+            "controllers.b.plant.mismatch.measurement_delay",
+            "is also swept",
+        ),
+        ("set = { duration = 2.0 }", "set = { duration = 2.0, seed = 3 }", "set.seed", "derived per trial"),
     ],
 )
 def test_bad_sweeps_name_the_key(tmp_path, old, new, key, fragment):

@@ -98,6 +98,7 @@ class RerunLogger:
         self.rec = rec
         self.cfg = cfg
         self.stride = max(1, round(1.0 / (self.display_rate * plant.timestep)))
+        plant.keep_snapshots = True
         rec.send_recording_name(f"{cfg.name} (seed {cfg.seed}, trial {self.trial})")
         resolved = config_to_dict(cfg)
         rec.send_property("experiment", rr.AnyValues(name=cfg.name, seed=cfg.seed, trial=self.trial))

@@ -48,3 +48,10 @@ class Plant(Protocol):
     def metrics(self) -> dict[str, object]:
         """Plant-specific metrics for metrics.json (empty for the ideal plant)."""
         ...
+
+
+def decimate(done: int, steps: int, stride: int) -> np.ndarray:
+    """Offsets, among ``steps`` new steps after ``done`` earlier ones, of the steps whose 1-based
+    global count is a multiple of ``stride``: decimation that runs on across calls."""
+    first = (stride - 1 - done % stride) % stride
+    return np.arange(first, steps, stride)

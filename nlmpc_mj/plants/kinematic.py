@@ -6,6 +6,7 @@ import numpy as np
 
 from nlmpc_mj import unicycle
 from nlmpc_mj.config import ExperimentConfig
+from nlmpc_mj.plants.base import decimate
 from nlmpc_mj.plants.sensor import Sensor
 
 
@@ -22,7 +23,9 @@ class KinematicPlant:
         self.failure: str | None = None
         self._pose = np.array(cfg.initial_state, dtype=float)
         self._command = np.zeros(2)
-        self._last_steps = 0
+        self.keep_snapshots = False
+        self._since_snapshot: list[tuple[int, np.ndarray]] = []
+        self._snapshot_steps = 0
         self.sensor = Sensor(mis.sensor_noise_std, mis.measurement_delay, self.timestep, cfg.seed, self._pose)
 
     def apply(self, command: np.ndarray) -> None:
@@ -37,16 +40,22 @@ class KinematicPlant:
         if not np.all(np.isfinite(poses)):
             self.failure = "non-finite state"
             poses = poses[: np.argmin(np.all(np.isfinite(poses), axis=1))]
-        self._last_steps = len(poses)
+        if self.keep_snapshots:
+            self._since_snapshot.append((len(poses), self._command.copy()))
         if len(poses):
             self._pose = poses[-1].copy()
         self.sensor.record(poses)
         return poses
 
     def snapshot(self, stride: int) -> dict[str, np.ndarray]:
-        """Every ``stride``-th step of the last advance(): "index" and the held "command"."""
-        index = np.arange(stride - 1, self._last_steps, stride)
-        return {"index": index, "command": np.tile(self._command, (len(index), 1))}
+        """Every ``stride``-th step (over the whole run) since the last snapshot: "index" and "command"."""
+        chunks, self._since_snapshot = self._since_snapshot, []
+        if not chunks:
+            return {"index": np.zeros(0, dtype=int)}
+        command = np.concatenate([np.broadcast_to(c, (n, 2)) for n, c in chunks])
+        index = decimate(self._snapshot_steps, len(command), stride)
+        self._snapshot_steps += len(command)
+        return {"index": index, "command": command[index]}
 
     def telemetry(self, snapshot: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """The ideal plant achieves its command exactly."""

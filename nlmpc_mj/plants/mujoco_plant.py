@@ -13,6 +13,7 @@ from mujoco import rollout
 
 from nlmpc_mj import robot
 from nlmpc_mj.config import ExperimentConfig
+from nlmpc_mj.plants.base import decimate
 from nlmpc_mj.plants.model import build_model, wheel_radii
 from nlmpc_mj.plants.sensor import Sensor
 
@@ -121,7 +122,10 @@ class MujocoPlant:
         self._wheel_joints = [
             (self.model.body(f"{side}_wheel").id, self.model.joint(f"{side}_wheel").id) for side in ("left", "right")
         ]
-        self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.keep_snapshots = False
+        """Set by a logger: keep every step's state until the next snapshot() call."""
+        self._since_snapshot: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._snapshot_steps = 0
         self.velocity_log: list[tuple[np.ndarray, np.ndarray]] | None = None
         """Set to a list to collect (wheel speeds (N, 2) [rad/s], achieved [u, w] (N, 2)) per step."""
 
@@ -174,8 +178,10 @@ class MujocoPlant:
         if len(yaw):
             self._yaw = float(yaw[-1])
         poses = np.column_stack([qpos[:, 0], qpos[:, 1], yaw])
-        self._last = (qpos, qvel, self._command)
-        self._pending.append(self._last)
+        chunk = (qpos, qvel, self._command)
+        self._pending.append(chunk)
+        if self.keep_snapshots:
+            self._since_snapshot.append(chunk)
         self._pending_rows += len(qpos)
         if self._pending_rows >= FLUSH_ROWS:
             self.flush()
@@ -250,13 +256,18 @@ class MujocoPlant:
         return pos, quat
 
     def snapshot(self, stride: int) -> dict[str, np.ndarray]:
-        """Every ``stride``-th step of the last advance(), raw and cheap: "index" (0-based offsets),
-        "qpos", "qvel" and "command". Loggers concatenate snapshots and pass them to ``telemetry``."""
-        if self._last is None:
+        """Every ``stride``-th step (counted over the whole run) since the last snapshot, raw and cheap:
+        "index" (0-based offsets into those steps), "qpos", "qvel" and "command". Needs
+        ``keep_snapshots``. Loggers concatenate snapshots and pass them to ``telemetry``."""
+        chunks, self._since_snapshot = self._since_snapshot, []
+        if not chunks:
             return {"index": np.zeros(0, dtype=int)}
-        qpos, qvel, command = self._last
-        index = np.arange(stride - 1, len(qpos), stride)
-        return {"index": index, "qpos": qpos[index], "qvel": qvel[index], "command": np.tile(command, (len(index), 1))}
+        qpos = np.concatenate([q for q, _, _ in chunks])
+        qvel = np.concatenate([v for _, v, _ in chunks])
+        command = np.concatenate([np.broadcast_to(c, (len(q), 2)) for q, _, c in chunks])
+        index = decimate(self._snapshot_steps, len(qpos), stride)
+        self._snapshot_steps += len(qpos)
+        return {"index": index, "qpos": qpos[index], "qvel": qvel[index], "command": command[index]}
 
     def telemetry(self, snapshot: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Physical quantities of (concatenated) snapshots, in one vectorised pass.

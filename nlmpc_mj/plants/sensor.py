@@ -20,7 +20,7 @@ class Sensor:
 
     def __init__(self, noise_std, delay: float, timestep: float, seed: int, initial_pose: np.ndarray) -> None:
         self.noise_std = np.asarray(noise_std, dtype=float)
-        self.lag = round(delay / timestep)
+        self.lag = int(np.floor(delay / timestep + 0.5))  # half a step rounds up, not to even
         self.rng = np.random.default_rng(np.random.SeedSequence(seed))
         self.history: deque[np.ndarray] = deque([np.asarray(initial_pose, dtype=float)], maxlen=self.lag + 1)
 
