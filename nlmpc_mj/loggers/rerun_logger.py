@@ -96,7 +96,6 @@ class RerunLogger:
         elif self.sink.connect is not None:
             rec.connect_grpc(self.sink.connect, default_blueprint=blueprint(cfg, reference))
         self.rec = rec
-        self.cfg = cfg
         self.stride = max(1, round(1.0 / (self.display_rate * plant.timestep)))
         plant.keep_snapshots = True
         rec.send_recording_name(f"{cfg.name} (seed {cfg.seed}, trial {self.trial})")
