@@ -14,6 +14,7 @@ Matrix = tuple[tuple[float, ...], ...]
 
 ControllerType = Literal["nlmpc", "linearised", "samson", "astolfi"]
 SolverName = Literal["sqp", "ipopt", "rti"]
+QpSolverName = Literal["auto", "daqp", "qrqp"]
 Transcription = Literal["single_shooting", "multiple_shooting"]
 Discretisation = Literal["exact", "rk4"]
 
@@ -71,13 +72,31 @@ class ControllerConfig:
     solver: SolverName = field(
         default="sqp",
         metadata=doc(
-            "sqp (sqpmethod, Gauss-Newton Hessian, qrqp; as the paper), ipopt (exact Hessian, the "
+            "sqp (sqpmethod with a Gauss-Newton Hessian; as the paper), ipopt (exact Hessian, the "
             "reference), or rti (one Gauss-Newton SQP iteration per sample, real-time iteration)."
         ),
     )
+    qp_solver: QpSolverName = field(
+        default="auto",
+        metadata=doc(
+            "QP solver of sqp and rti: daqp (dual active set, dense), qrqp (CasADi's active set), or auto: "
+            "qrqp where a terminal constraint or position box can make a linearised QP infeasible, else daqp."
+        ),
+    )
+    stationarity_tol: float = field(
+        default=1e-6,
+        metadata=doc(
+            "sqp: stop when the Lagrangian gradient's largest entry is below this (sqpmethod tol_du); "
+            "ipopt keeps its own defaults.",
+            positive=True,
+        ),
+    )
     jit: bool = field(
-        default=False,
-        metadata=doc("Compile the solver's functions with the C compiler (CasADi jit); falls back if none."),
+        default=True,
+        metadata=doc(
+            "Compile the Gauss-Newton Hessian to C with the system compiler, cached between runs "
+            "($NLMPC_MJ_CACHE or ~/.cache/nlmpc-mj); runs interpreted if there is no compiler."
+        ),
     )
     transcription: Transcription = field(
         default="single_shooting",

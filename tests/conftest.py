@@ -20,3 +20,16 @@ def paper_config():
         return load_config(PAPER / f"{stem}.toml", list(overrides))
 
     return load
+
+
+@pytest.fixture(autouse=True, scope="session")
+def compile_cache(tmp_path_factory):
+    """Compiled Hessians go to a fresh cache per test session, unless NLMPC_MJ_CACHE names one."""
+    import os
+
+    if os.environ.get("NLMPC_MJ_CACHE"):
+        yield
+        return
+    os.environ["NLMPC_MJ_CACHE"] = str(tmp_path_factory.mktemp("compiled"))
+    yield
+    del os.environ["NLMPC_MJ_CACHE"]

@@ -9,7 +9,7 @@ import pytest
 from nlmpc_mj import unicycle
 from nlmpc_mj.config import ControllerConfig
 from nlmpc_mj.controllers.nlp import build_nlp, gauss_newton_hessian, parameter_vector
-from nlmpc_mj.controllers.solvers import nlp_solver, succeeded
+from nlmpc_mj.controllers.solvers import nlp_solver, resolve_qp_solver, succeeded
 
 X0 = np.array([-0.5, 0.5, 1.0])
 U_PREV = np.array([0.1, 0.1])
@@ -60,7 +60,8 @@ def test_cost_at_known_inputs_equals_hand_computation(transcription):
 def solve(cfg, refs=None, solver=None):
     pb = build_nlp(cfg)
     name = solver or cfg.solver
-    S = nlp_solver(pb.nlp, name, 500, gauss_newton_hessian(pb) if name == "sqp" else None)
+    hess = gauss_newton_hessian(pb) if name == "sqp" else None
+    S = nlp_solver(pb.nlp, name, 500, hess, cfg.jit, resolve_qp_solver(cfg), cfg.stationarity_tol)
     refs = np.zeros((cfg.prediction_horizon, 3)) if refs is None else refs
     par = parameter_vector(X0, U_PREV, refs)
     sol = S(
@@ -117,12 +118,16 @@ def test_transcriptions_and_solvers_reach_the_same_optimum(terminal_constraint):
                 terminal_constraint=terminal_constraint,
                 transcription=transcription,
                 solver=solver,
+                stationarity_tol=1e-8,  # converged tightly: the optima themselves are compared
             )
             results[(transcription, solver)] = solve(cfg)
+            if solver == "sqp":  # at the default tolerance, what the closed loop uses
+                results[(transcription, "sqp-default-tol")] = solve(dataclasses.replace(cfg, stationarity_tol=1e-6))
     ref_cost, _, ref_U = results[("single_shooting", "ipopt")]
     for key, (cost, _, U) in results.items():
-        assert cost == pytest.approx(ref_cost, rel=1e-6), key
-        np.testing.assert_allclose(U, ref_U, atol=1e-4, err_msg=str(key))
+        loose = key[1] == "sqp-default-tol"
+        assert cost == pytest.approx(ref_cost, rel=1e-5 if loose else 1e-6), key
+        np.testing.assert_allclose(U, ref_U, atol=1e-3 if loose else 1e-4, err_msg=str(key))
 
 
 def test_gauss_newton_hessian_equals_2_jt_j_by_finite_differences():

@@ -1,28 +1,44 @@
-"""The solve paths: SQP (with and without jit) reaches IPOPT's closed loop; RTI runs one iteration per
-sample; jit falls back cleanly without a compiler; failure handling is unchanged."""
+"""The solve paths: every fast solver reaches IPOPT's closed loop; RTI runs one iteration per sample;
+the QP solver choice; the single-call sample function; compiled and interpreted Hessians agree;
+failure handling is unchanged."""
 
+import casadi as ca
 import numpy as np
 import pytest
 
 from nlmpc_mj import run_experiment
-from nlmpc_mj.controllers import solvers
+from nlmpc_mj.controllers import compiled, make_controller
+from nlmpc_mj.controllers.nlp import parameter_vector
+from nlmpc_mj.controllers.solvers import resolve_qp_solver
+from nlmpc_mj.references import make_reference
+
+FAST = {
+    "default": [],  # sqp, Gauss-Newton Hessian compiled, daqp
+    "interpreted": ["controller.jit=false"],
+    "qrqp": ['controller.qp_solver="qrqp"'],
+    "multiple-shooting": ['controller.transcription="multiple_shooting"'],
+}
 
 
 @pytest.mark.parametrize("stem", ["fig07_exponential", "fig11_tracking_exponential"])
-@pytest.mark.parametrize(
-    "overrides",
-    [
-        ['controller.solver="sqp"'],
-        ['controller.solver="sqp"', 'controller.transcription="multiple_shooting"'],
-        ['controller.solver="sqp"', "controller.jit=true"],
-    ],
-    ids=["sqp", "sqp-multiple-shooting", "sqp-jit"],
-)
+@pytest.mark.parametrize("overrides", FAST.values(), ids=FAST.keys())
 def test_fast_solver_reaches_the_ipopt_closed_loop(paper_config, stem, overrides):
     reference = run_experiment(paper_config(stem, 'controller.solver="ipopt"'))
     fast = run_experiment(paper_config(stem, *overrides))
     assert np.max(np.abs(fast.poses - reference.poses)) <= 1e-3
     assert fast.metrics["solver_failures"] == 0
+
+
+def test_auto_picks_qrqp_where_daqp_diverges_on_an_infeasible_linearisation(paper_config):
+    """Fig. 9's first QP (terminal constraint linearised at the initial input) has no feasible step."""
+    cfg = paper_config("fig09_exponential_terminal_constraint")
+    assert resolve_qp_solver(cfg.controller) == "qrqp"
+    assert resolve_qp_solver(paper_config("fig07_exponential").controller) == "daqp"
+    reference = run_experiment(paper_config("fig09_exponential_terminal_constraint", 'controller.solver="ipopt"'))
+    auto = run_experiment(cfg)
+    assert np.max(np.abs(auto.poses - reference.poses)) <= 1e-3
+    forced = run_experiment(paper_config("fig09_exponential_terminal_constraint", 'controller.qp_solver="daqp"'))
+    assert forced.metrics["solver_failures"] > 0
 
 
 def test_rti_takes_one_iteration_per_sample_and_still_converges(paper_config):
@@ -39,14 +55,44 @@ def test_rti_takes_one_iteration_per_sample_and_still_converges(paper_config):
     )
 
 
-def test_jit_without_a_compiler_falls_back_to_the_same_result(paper_config, monkeypatch):
-    plain = run_experiment(paper_config("fig07_exponential"))
+def test_the_sample_function_matches_a_direct_solver_call(paper_config):
+    """One call (warm start, solve, violation, unpack) gives what nlpsol and unpack give separately."""
+    cfg = paper_config("fig07_exponential")
+    controller = make_controller(cfg, make_reference(cfg.reference, 20.0))
+    pb = controller.problem
+    state, plan = np.array([-0.5, 0.5, 1.0]), np.tile([0.1, 0.1], (pb.control_horizon, 1))
+    params = parameter_vector(state, np.array([0.1, 0.1]), np.zeros((pb.horizon, 3)))
+    out = controller._sample(np.concatenate([params, plan.ravel()])).full().ravel()
+    w, cost, gap, X, U = controller._layout.split(out)
+    sol = controller.solver(x0=pb.guess(state, plan.T), p=params, lbx=pb.lbx, ubx=pb.ubx, lbg=pb.lbg, ubg=pb.ubg)
+    np.testing.assert_allclose(w, np.asarray(sol["x"]).ravel(), atol=1e-12)
+    assert cost == pytest.approx(float(sol["f"]))
+    X_ref, U_ref = (np.asarray(v).T for v in pb.unpack(sol["x"], params))
+    np.testing.assert_allclose(X, X_ref, atol=1e-12)
+    np.testing.assert_allclose(U, U_ref, atol=1e-12)
+    np.testing.assert_allclose(X[0], state)
+    assert gap == pytest.approx(max(0.0, float(np.max(np.abs(w)) - 3.0)), abs=1e-12)  # |w| <= 3 bounds all inputs
+
+
+def test_compiled_and_interpreted_hessians_give_the_same_closed_loop(paper_config, monkeypatch):
+    interpreted = run_experiment(paper_config("fig07_exponential", "controller.jit=false"))
+    before = len(compiled.fallbacks)
+    default = run_experiment(paper_config("fig07_exponential"))
+    assert compiled.fallbacks[before:] == []
+    np.testing.assert_allclose(default.poses, interpreted.poses, atol=1e-9)
     monkeypatch.setenv("PATH", "/nonexistent")
-    monkeypatch.setenv("CC", "no-such-compiler")
-    before = len(solvers.jit_fallbacks)
-    compiled = run_experiment(paper_config("fig07_exponential", "controller.jit=true"))
-    assert solvers.jit_fallbacks[before:] == ["no C compiler on PATH"]
-    assert compiled.metrics["integrated_error"] == plain.metrics["integrated_error"]
+    monkeypatch.delenv("CC", raising=False)
+    fallback = run_experiment(paper_config("fig07_exponential"))
+    assert compiled.fallbacks[before:] == ["no C compiler on PATH"]
+    np.testing.assert_array_equal(fallback.poses, interpreted.poses)
+
+
+def test_a_solve_at_the_optimum_stops_at_once(paper_config):
+    """A warm start that is already a KKT point needs no SQP step, so the record shows 0-1 iterations."""
+    cfg = paper_config("fig07_exponential", "initial_state=[0.0, 0.0, 0.0]", "initial_input=[0.0, 0.0]")
+    r = run_experiment(cfg)
+    assert max(rec.iterations for rec in r.control.records) <= 1
+    assert r.metrics["integrated_error"] == pytest.approx(0.0, abs=1e-12)
 
 
 @pytest.mark.parametrize("solver", ["rti", "sqp"])
@@ -64,3 +110,19 @@ def test_failure_handling_is_unchanged_for_every_solver(paper_config, solver):
     if solver == "sqp":
         assert r.metrics["solver_failures"] == 10
         np.testing.assert_array_equal(np.array(r.control.command), 0.0)
+
+
+def test_an_evaluation_error_inside_casadi_is_a_failed_solve(paper_config, monkeypatch):
+    cfg = paper_config("fig07_exponential", "duration=0.6")
+    controller = make_controller(cfg, make_reference(cfg.reference, 20.0))
+
+    def broken(_z):
+        raise RuntimeError("Error in Function::call for 'nlmpc_sample': NaN detected\nmore")
+
+    monkeypatch.setattr(controller, "_sample", broken)
+    u, record = controller.compute(0.0, np.array([-0.5, 0.5, 1.0]))
+    assert not record.success and record.fallback
+    assert record.status.startswith("error: Error in Function::call")
+    np.testing.assert_array_equal(u, 0.0)  # no plan solved yet: stop
+    np.testing.assert_allclose(record.predicted_states[0], [-0.5, 0.5, 1.0])
+    assert isinstance(ca.DM(record.predicted_inputs), ca.DM)

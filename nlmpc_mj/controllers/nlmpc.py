@@ -8,9 +8,9 @@ import numpy as np
 
 from nlmpc_mj.config import ControllerConfig
 from nlmpc_mj.controllers.base import SolveRecord
-from nlmpc_mj.controllers.nlp import build_nlp, gauss_newton_hessian, parameter_vector
+from nlmpc_mj.controllers.nlp import build_nlp, gauss_newton_hessian
 from nlmpc_mj.controllers.plan import PlanBuffer
-from nlmpc_mj.controllers.solvers import nlp_solver, succeeded, violation
+from nlmpc_mj.controllers.solvers import nlp_solver, resolve_qp_solver, solve_function, succeeded
 from nlmpc_mj.references import Reference
 
 
@@ -30,7 +30,13 @@ class Nlmpc:
         self.problem = build_nlp(cfg)
         pb = self.problem
         hess = gauss_newton_hessian(pb) if cfg.solver in ("sqp", "rti") else None
-        self.solver = nlp_solver(pb.nlp, cfg.solver, cfg.max_iter, hess, cfg.jit)
+        self.qp_solver = resolve_qp_solver(cfg)
+        self.solver = nlp_solver(pb.nlp, cfg.solver, cfg.max_iter, hess, cfg.jit, self.qp_solver, cfg.stationarity_tol)
+        self._sample, self._layout = solve_function(pb, self.solver)
+        # Preparation: a first call allocates CasADi's and the QP solver's work memory and loads their
+        # code, which made the first sample about 30% slower. A solve at the origin (already optimal)
+        # does that here; solves keep no state between calls, so results do not change.
+        self._sample(np.zeros(self._sample.size1_in(0)))
         self.u_prev = np.asarray(initial_input, dtype=float).copy()
         self.plan = PlanBuffer(cfg.m, self.u_prev)
         self._steps = np.arange(1, cfg.prediction_horizon + 1) * self.dt
@@ -38,20 +44,21 @@ class Nlmpc:
     def compute(self, t: float, state: np.ndarray) -> tuple[np.ndarray, SolveRecord]:
         """Solve at time ``t`` [s] from the measured ``state``; return the input to hold and the record."""
         pb = self.problem
-        params = parameter_vector(state, self.u_prev, self.reference.state(t + self._steps))
-        guess = pb.guess(state, self.plan.shifted().T)
+        refs = self.reference.state(t + self._steps)
+        z = np.concatenate([state, self.u_prev, np.asarray(refs).ravel(), self.plan.shifted().ravel()])
         start = time.perf_counter()
         try:
-            sol = self.solver(x0=guess, p=params, lbx=pb.lbx, ubx=pb.ubx, lbg=pb.lbg, ubg=pb.ubg)
-            stats = _stats(self.solver)
-            gap = violation(sol["x"], sol["g"], pb.lbx, pb.ubx, pb.lbg, pb.ubg)
-            ok = succeeded(stats, gap, rti=self.cfg.solver == "rti") and bool(np.all(np.isfinite(np.asarray(sol["x"]))))
-            w, cost = sol["x"], float(sol["f"])
+            out = self._sample(z).full().ravel()  # warm start, solve and unpack: one call into CasADi
+            stats = _stats(self._sample)
+            w, cost, gap, X, U = self._layout.split(out)
+            ok = succeeded(stats, gap, rti=self.cfg.solver == "rti") and bool(np.all(np.isfinite(w)))
         except RuntimeError as exc:  # an evaluation error inside CasADi: a failed solve, not a crash
-            stats, ok, w, cost = {"return_status": f"error: {exc}".splitlines()[0]}, False, guess, np.nan
+            stats, ok, cost = {"return_status": f"error: {exc}".splitlines()[0]}, False, np.nan
+            params = z[: self._layout.n_params]
+            guess = pb.guess(state, self.plan.shifted().T)
+            X, U = (np.asarray(v).T for v in pb.unpack(guess, params))
         elapsed = time.perf_counter() - start
-        X, U = (np.asarray(v) for v in pb.unpack(w, params))
-        u = self.plan.accept(U[:, : pb.control_horizon].T) if ok else self.plan.fallback()
+        u = self.plan.accept(U[: pb.control_horizon]) if ok else self.plan.fallback()
         self.u_prev = u
         record = SolveRecord(
             success=bool(ok),
@@ -59,8 +66,8 @@ class Nlmpc:
             iterations=int(stats.get("iter_count", 0)),
             solve_time=elapsed,
             cost=cost,
-            predicted_states=X.T.copy(),
-            predicted_inputs=U.T.copy(),
+            predicted_states=X.copy(),
+            predicted_inputs=U.copy(),
             fallback=not ok,
         )
         return u, record

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import os
-import shutil
-import sys
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
-from nlmpc_mj.config import SolverName
+from nlmpc_mj.config import ControllerConfig, QpSolverName, SolverName
+from nlmpc_mj.controllers.compiled import compile_function
+from nlmpc_mj.controllers.nlp import NU, NX, NlpProblem
 
 # Statuses that count as a usable solution besides stats()["success"].
 ACCEPTABLE = {"Solve_Succeeded", "Solved_To_Acceptable_Level", "SOLVER_RET_SUCCESS"}
@@ -23,6 +23,8 @@ def nlp_solver(
     max_iter: int,
     hess_lag: ca.Function | None = None,
     jit: bool = False,
+    qp_solver: QpSolverName = "qrqp",
+    stationarity_tol: float = 1e-6,
 ) -> ca.Function:
     """An ``nlpsol`` for the NLMPC problem that never raises on a failed solve.
 
@@ -31,18 +33,38 @@ def nlp_solver(
         solver: "sqp", "rti" (one SQP iteration) or "ipopt".
         max_iter: Iteration limit (ignored by "rti").
         hess_lag: For "sqp" and "rti", the (Gauss-Newton) Hessian of the Lagrangian.
-        jit: Compile the functions with the system's C compiler; if that fails, build without.
+        jit: Compile ``hess_lag`` to C (cached between runs; interpreted if there is no compiler).
+        qp_solver: The QP solver of "sqp" and "rti" ("auto" is resolved by :func:`resolve_qp_solver`).
+        stationarity_tol: sqpmethod's tol_du.
     """
-    opts = _options(solver, max_iter, hess_lag)
+    if jit and hess_lag is not None and solver != "ipopt":
+        hess_lag = compile_function(hess_lag).function
     plugin = {"sqp": "sqpmethod", "rti": "sqpmethod"}.get(solver, solver)
-    if jit:
-        compiled = _try_jit(nlp, plugin, opts)
-        if compiled is not None:
-            return compiled
-    return ca.nlpsol("nlmpc", plugin, nlp, opts)
+    return ca.nlpsol("nlmpc", plugin, nlp, _options(solver, max_iter, hess_lag, qp_solver, stationarity_tol))
 
 
-def _options(solver: SolverName, max_iter: int, hess_lag) -> dict:
+QP_OPTIONS: dict[str, dict] = {
+    "daqp": {"error_on_fail": False},
+    "qrqp": {"print_iter": False, "print_header": False, "error_on_fail": False},
+}
+
+
+def resolve_qp_solver(cfg: ControllerConfig) -> QpSolverName:
+    """The QP solver "auto" stands for: daqp, unless a constraint's linearisation can be infeasible.
+
+    A terminal constraint or position box linearised at a poor warm start can leave no QP-feasible step
+    within the input bounds (fig. 9's first sample). daqp then reports infeasibility and returns no
+    usable step, and sqpmethod diverged; qrqp returns a bounded step from which the line search
+    recovered. Input bounds, input-rate bounds and the multiple-shooting dynamics are always feasible.
+    """
+    if cfg.qp_solver != "auto":
+        return cfg.qp_solver
+    return "qrqp" if cfg.terminal_constraint or cfg.position_box is not None else "daqp"
+
+
+def _options(
+    solver: SolverName, max_iter: int, hess_lag, qp_solver: QpSolverName = "daqp", stationarity_tol: float = 1e-6
+) -> dict:
     if solver == "ipopt":
         return {
             "ipopt.print_level": 0,
@@ -52,9 +74,10 @@ def _options(solver: SolverName, max_iter: int, hess_lag) -> dict:
             "error_on_fail": False,
         }
     opts = {
-        "qpsol": "qrqp",
-        "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
+        "qpsol": qp_solver,
+        "qpsol_options": dict(QP_OPTIONS[qp_solver]),
         "max_iter": 1 if solver == "rti" else max_iter,
+        "tol_du": stationarity_tol,
         "print_header": False,
         "print_iteration": False,
         "print_status": False,
@@ -67,24 +90,6 @@ def _options(solver: SolverName, max_iter: int, hess_lag) -> dict:
         # to constraint curvature for this least-squares cost.
         opts["hess_lag"] = hess_lag
     return opts
-
-
-JIT_OPTIONS = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}}
-jit_fallbacks: list[str] = []
-"""Why jit was skipped, one entry per fallback (for tests and reports)."""
-
-
-def _try_jit(nlp: dict, plugin: str, opts: dict) -> ca.Function | None:
-    if shutil.which(os.environ.get("CC", "gcc")) is None and shutil.which("cc") is None:
-        jit_fallbacks.append("no C compiler on PATH")
-        return None
-    try:
-        return ca.nlpsol("nlmpc", plugin, nlp, {**opts, **JIT_OPTIONS})
-    except RuntimeError as exc:  # compiler present but unusable: run uncompiled, say why once
-        reason = str(exc).strip().splitlines()[-1][:200]
-        jit_fallbacks.append(reason)
-        print(f"warning: jit compilation failed, running uncompiled: {reason}", file=sys.stderr)
-        return None
 
 
 # sqpmethod stops with this status when a warm start is already optimal and the step is below
@@ -116,3 +121,48 @@ def violation(x, g, lbx, ubx, lbg, ubg) -> float:
     if g.size:
         parts += [lbg - g, g - ubg]
     return float(np.max(np.concatenate(parts)))
+
+
+@dataclass(frozen=True)
+class SolveLayout:
+    """Where things sit in the input and output vectors of :func:`solve_function`.
+
+    The input is ``[x(k) (3), u(k) (2), r(k+1..k+p) (3p), warm-start plan (2m)]``; the output is
+    ``[w, J, largest constraint violation, X (3 (p+1), column-major), U (2p, column-major)]``.
+    """
+
+    n_params: int
+    n_plan: int
+    n_w: int
+    horizon: int
+
+    def split(self, out: np.ndarray) -> tuple[np.ndarray, float, float, np.ndarray, np.ndarray]:
+        """(w, cost, violation, X (p+1, 3), U (p, 2)) from an output vector."""
+        w, rest = out[: self.n_w], out[self.n_w :]
+        n_x = NX * (self.horizon + 1)
+        X = rest[2 : 2 + n_x].reshape(self.horizon + 1, NX)
+        U = rest[2 + n_x :].reshape(self.horizon, NU)
+        return w, float(rest[0]), float(rest[1]), X, U
+
+
+def solve_function(problem: NlpProblem, nlpsol: ca.Function) -> tuple[ca.Function, SolveLayout]:
+    """One prebuilt Function per sample: warm start, solve, violation and unpacking in a single call.
+
+    Crossing from Python into CasADi costs about 20 us per argument, more than a warm-started solve
+    of fig. 7 computes; one input vector and one output vector keep that overhead to one crossing.
+    The solver's ``stats()`` are those of the last call of the returned Function.
+    """
+    pb = problem
+    n_params, n_plan = pb.nlp["p"].numel(), NU * pb.control_horizon
+    z = ca.MX.sym("z", n_params + n_plan)
+    params, plan = z[:n_params], ca.reshape(z[n_params:], NU, pb.control_horizon)
+    x0 = params[:NX]
+    sol = nlpsol(x0=pb.guess(x0, plan), p=params, lbx=pb.lbx, ubx=pb.ubx, lbg=pb.lbg, ubg=pb.ubg)
+    w, g = sol["x"], sol["g"]
+    gaps = [ca.MX(1, 1), pb.lbx - w, w - pb.ubx]
+    if g.numel():
+        gaps += [pb.lbg - g, g - pb.ubg]
+    X, U = pb.unpack(w, params)
+    out = ca.vertcat(w, sol["f"], ca.mmax(ca.vertcat(*gaps)), ca.vec(X), ca.vec(U))
+    layout = SolveLayout(n_params=n_params, n_plan=n_plan, n_w=w.numel(), horizon=pb.horizon)
+    return ca.Function("nlmpc_sample", [z], [out], ["z"], ["out"]), layout

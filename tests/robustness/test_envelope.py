@@ -29,7 +29,7 @@ ENVELOPE = {
     "kv: wheel time constant dt/2": [f"{M}actuator_kv_scale={KV_HALF_SAMPLE}"],
     "mass x2": [f"{M}chassis_mass_scale=2.0"],
     "sensor noise": [f"{M}sensor_noise_std=[0.005, 0.005, 0.01]"],
-    # One full sample (0.2 s) of computation delay fails (final error 0.78 m, measured), so the envelope
+    # One full sample (0.2 s) of computation delay fails (final error 0.30 m, measured), so the envelope
     # stops at half a sample; the full sample is in OUTSIDE.
     "computation delay of half a sample": [f"{M}computation_delay=0.1"],
     "computation delay measured (solve wall time)": [f'{M}computation_delay="measured"'],
@@ -44,13 +44,16 @@ CORNERS = {
 CORNER_TRIALS = 12
 CORNER_SUCCESS = 8 / 12
 """Measured 9 of 12 (final errors of the failures 0.69, 0.10, 0.69 m); the threshold allows one fewer."""
-OUTSIDE = {  # measured final position errors in the comments
-    "track width -50%": [f"{M}track_width_scale=0.5"],  # 0.066 m
+OUTSIDE = {  # measured final position errors in the comments (default sqp; IPOPT in brackets)
+    # Closer in, where the robot stalls near the goal decides the outcome, and that depends on the
+    # solver: track width -50% ends at 0.066 m with the default sqp but 0.0002 m with IPOPT (and with
+    # sqp at tol_du 1e-4); these cases fail with every solver tried.
+    "track width -60%": [f"{M}track_width_scale=0.4"],  # 0.40 m (0.40)
     "kv / 100: wheel time constant over 1 s": [f"{M}actuator_kv_scale=0.01"],  # 0.26 m
-    "left radius +30%": [f"{M}wheel_radius_left_scale=1.3"],  # 0.14 m
+    "left radius +50%": [f"{M}wheel_radius_left_scale=1.5"],  # 0.11 m (0.077)
     "torque limit 0.02 N m": [f"{M}wheel_torque_limit=0.02"],  # 0.10 m
     "mass x5": [f"{M}chassis_mass_scale=5.0"],  # 0.22 m
-    "computation delay of one sample": [f"{M}computation_delay=0.2"],  # 0.78 m
+    "computation delay of one sample": [f"{M}computation_delay=0.2"],  # 0.30 m (qrqp: 0.78 m)
 }
 
 

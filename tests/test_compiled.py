@@ -1,0 +1,81 @@
+"""Compiling CasADi Functions to C: same numbers as interpreted, cached between runs, clean fallbacks."""
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from nlmpc_mj.controllers import compiled
+
+
+@pytest.fixture
+def function():
+    x = ca.SX.sym("x", 3)
+    return ca.Function("probe", [x], [ca.vertcat(ca.sin(x[0]) * x[1], x[2] ** 3 / (1 + x[0] ** 2))])
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("NLMPC_MJ_CACHE", str(tmp_path / "cache"))
+    return tmp_path / "cache"
+
+
+def test_compiled_function_matches_the_interpreted_one_and_is_cached(function, cache):
+    if compiled.compiler() is None:
+        pytest.skip("no C compiler")
+    first = compiled.compile_function(function)
+    assert first.compiled and not first.cache_hit and first.reason is None
+    x = np.array([0.3, -1.2, 2.0])
+    expected = [np.sin(0.3) * -1.2, 8.0 / 1.09]
+    np.testing.assert_allclose(first.function(x).full().ravel(), expected, rtol=1e-14)
+    assert len(list(cache.glob("probe_*.so"))) == 1
+    second = compiled.compile_function(function)
+    assert second.compiled and second.cache_hit
+    np.testing.assert_allclose(second.function(x).full().ravel(), expected, rtol=1e-14)
+    assert not list(cache.glob("tmp*")), "no temporary files left behind"
+
+
+def test_a_changed_function_gets_its_own_library(function, cache):
+    if compiled.compiler() is None:
+        pytest.skip("no C compiler")
+    compiled.compile_function(function)
+    y = ca.SX.sym("x", 3)
+    other = compiled.compile_function(ca.Function("probe", [y], [ca.vertcat(y[0], y[1])]))
+    assert not other.cache_hit
+    assert len(list(cache.glob("probe_*.so"))) == 2
+
+
+def test_without_a_compiler_the_function_runs_interpreted(function, cache, monkeypatch):
+    monkeypatch.setenv("PATH", "/nonexistent")
+    monkeypatch.delenv("CC", raising=False)
+    result = compiled.compile_function(function)
+    assert not result.compiled and result.function is function
+    assert result.reason == "no C compiler on PATH" and compiled.fallbacks[-1] == result.reason
+
+
+def test_a_failing_compiler_is_reported_and_the_function_runs_interpreted(function, cache, monkeypatch, capsys):
+    monkeypatch.setenv("CC", "false")  # exists on PATH, exits 1
+    result = compiled.compile_function(function)
+    assert not result.compiled and result.function is function
+    assert result.reason.startswith("false failed (1)")
+    assert not list(cache.glob("*.so"))
+
+
+def test_an_unwritable_cache_falls_back(function, tmp_path, monkeypatch):
+    if compiled.compiler() is None:
+        pytest.skip("no C compiler")
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    monkeypatch.setenv("NLMPC_MJ_CACHE", str(blocker / "cache"))
+    result = compiled.compile_function(function)
+    assert not result.compiled
+    assert result.reason.startswith("cannot write the compile cache")
+
+
+def test_a_corrupt_cached_library_falls_back(function, cache):
+    if compiled.compiler() is None:
+        pytest.skip("no C compiler")
+    compiled.compile_function(function)
+    (library,) = cache.glob("probe_*.so")
+    library.write_bytes(b"not a shared library")
+    result = compiled.compile_function(function)
+    assert not result.compiled and result.reason.startswith("cannot load probe_")
