@@ -3,17 +3,19 @@
 Run: python benchmarks/solve_time.py [--repeats N] [--json FILE]
 
 Each configuration is run in closed loop on the ideal plant `repeats` times; the per-solve wall
-times of all repeats are pooled. Printed: build time (controller construction, including the jit
-compile; there is no cache, so cold and warm are the same), median / p95 / p99 / max solve time,
-solver failures, the closed-loop real-time factor, the largest state difference against the IPOPT
-closed loop, and the integrated error (RTI's loss shows there). Last, the real-time factor of fig. 7 in
-MuJoCo with the recording on.
+times of all repeats are pooled (a solve is the one call into CasADi plus the status checks).
+Printed: build time (controller construction) with a cold compile cache (an empty temporary one)
+and a warm one, median / p95 / p99 / max solve time, solver failures, the closed-loop real-time
+factor, the largest state difference against the IPOPT closed loop, and the integrated error (RTI's
+loss shows there). Last, the real-time factor of fig. 7 in MuJoCo with the recording on.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import tempfile
 import time
 from pathlib import Path
 
@@ -30,8 +32,9 @@ PAPER = Path(__file__).resolve().parent.parent / "experiments" / "paper"
 EXPERIMENTS = ["fig07_exponential", "fig11_tracking_exponential"]
 SOLVERS = {  # name: overrides
     "ipopt": ['controller.solver="ipopt"'],
-    "sqp": ['controller.solver="sqp"'],
-    "sqp+jit": ['controller.solver="sqp"', "controller.jit=true"],
+    "sqp-qrqp-interp": ['controller.solver="sqp"', 'controller.qp_solver="qrqp"', "controller.jit=false"],
+    "sqp-interp": ['controller.solver="sqp"', "controller.jit=false"],
+    "sqp": ['controller.solver="sqp"'],  # the default: daqp (auto), Hessian compiled
     "rti": ['controller.solver="rti"'],
 }
 TRANSCRIPTIONS = ["single_shooting", "multiple_shooting"]
@@ -43,6 +46,13 @@ def bench(stem: str, solver: str, transcription: str, repeats: int) -> dict[str,
         load_config(PAPER / f"{stem}.toml", [*SOLVERS["ipopt"], f"controller.transcription={transcription}"])
     )
     builds, solves, rtfs, failures = [], [], [], 0
+    with tempfile.TemporaryDirectory() as cache:
+        os.environ["NLMPC_MJ_CACHE"] = cache
+        start = time.perf_counter()
+        make_controller(cfg, make_reference(cfg.reference, cfg.duration + 10.0))
+        cold = time.perf_counter() - start
+    del os.environ["NLMPC_MJ_CACHE"]
+    make_controller(cfg, make_reference(cfg.reference, cfg.duration + 10.0))  # fill the user's cache
     for _ in range(repeats):
         reference = make_reference(cfg.reference, cfg.duration + 10.0)
         start = time.perf_counter()
@@ -59,7 +69,8 @@ def bench(stem: str, solver: str, transcription: str, repeats: int) -> dict[str,
         "solver": solver,
         "transcription": transcription,
         "solves": len(s),
-        "build_ms": 1e3 * float(np.median(builds)),
+        "build_cold_ms": 1e3 * cold,
+        "build_warm_ms": 1e3 * float(np.median(builds)),
         "median_ms": float(np.median(s)),
         "p95_ms": float(np.percentile(s, 95)),
         "p99_ms": float(np.percentile(s, 99)),
@@ -74,8 +85,6 @@ def bench(stem: str, solver: str, transcription: str, repeats: int) -> dict[str,
 
 def mujoco_rtf_with_recording(repeats: int) -> float:
     """Median closed-loop real-time factor of fig. 7 in MuJoCo, recording to a temporary .rrd."""
-    import tempfile
-
     from nlmpc_mj.loggers.rerun_logger import RerunLogger, Sink
 
     cfg = load_config(PAPER.parent / "mujoco" / "fig07_exponential.toml")
@@ -94,7 +103,8 @@ def main() -> None:
     args = parser.parse_args()
     rows = [bench(e, s, t, args.repeats) for e in EXPERIMENTS for s in SOLVERS for t in TRANSCRIPTIONS]
     columns = [
-        ("build ms", "build_ms", ".1f"),
+        ("cold ms", "build_cold_ms", ".1f"),
+        ("warm ms", "build_warm_ms", ".1f"),
         ("median ms", "median_ms", ".3f"),
         ("p95 ms", "p95_ms", ".3f"),
         ("p99 ms", "p99_ms", ".3f"),
@@ -104,12 +114,21 @@ def main() -> None:
         ("dx ipopt", "max_state_diff_vs_ipopt", ".1e"),
         ("IE", "integrated_error", ".4f"),
     ]
-    print(f"{'experiment':28s} {'solver':8s} {'transcription':18s} " + " ".join(f"{c[0]:>10s}" for c in columns))
+    print(f"{'experiment':28s} {'solver':16s} {'transcription':18s} " + " ".join(f"{c[0]:>9s}" for c in columns))
     for r in rows:
-        cells = " ".join(f"{r[key]:>10{fmt}}" for _, key, fmt in columns)
-        print(f"{r['experiment']:28s} {r['solver']:8s} {r['transcription']:18s} {cells}")
+        cells = " ".join(f"{r[key]:>9{fmt}}" for _, key, fmt in columns)
+        print(f"{r['experiment']:28s} {r['solver']:16s} {r['transcription']:18s} {cells}", flush=True)
     rtf = mujoco_rtf_with_recording(args.repeats)
     print(f"fig07 in MuJoCo with the recording, default solver: closed-loop real-time factor {rtf:.1f} (median)")
+    default = {r["experiment"]: r for r in rows if r["solver"] == "sqp" and r["transcription"] == "single_shooting"}
+    fig07, fig11 = default["fig07_exponential"], default["fig11_tracking_exponential"]
+    for name, value, target in [
+        ("fig07 median ms", fig07["median_ms"], 0.25),
+        ("fig07 p99 ms", fig07["p99_ms"], 1.0),
+        ("fig11 median ms", fig11["median_ms"], 0.5),
+    ]:
+        print(f"target {name}: {value:.3f} (<= {target}: {'met' if value <= target else 'NOT met'})")
+    print(f"target MuJoCo RTF with recording: {rtf:.1f} (>= 100: {'met' if rtf >= 100 else 'NOT met'})")
     if args.json:
         args.json.write_text(json.dumps({"rows": rows, "mujoco_fig07_rtf_with_recording": rtf}, indent=2) + "\n")
 

@@ -117,6 +117,7 @@ class MujocoPlant:
         self._stats = {"steps": 0, "slip_sum": 0.0, "slip_max": 0.0, "max_roll": 0.0, "max_pitch": 0.0}
         self._track_sq = np.zeros(2)
         self._state = np.empty(mujoco.mj_stateSize(self.model, _SPEC))
+        self._rollout = rollout.Rollout(nthread=0)
         self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._pending_rows = 0
         self._wheel_joints = [
@@ -143,8 +144,18 @@ class MujocoPlant:
             # The hot path: MuJoCo's rollout steps ``d`` in C (same result as mj_step, d ends at the
             # last state) and returns every intermediate state.
             mujoco.mj_getState(m, d, self._state, _SPEC)
-            states, _ = rollout.rollout(
-                m, d, self._state, np.broadcast_to(d.ctrl, (steps, m.nu)), initial_warmstart=d.qacc_warmstart
+            states = np.empty((1, steps, self._state.size))
+            # One Rollout kept for the run, arrays shaped as it expects: no per-call pool or checks.
+            self._rollout.rollout(
+                [m],
+                [d],
+                initial_state=self._state[None],
+                control=np.ascontiguousarray(np.broadcast_to(d.ctrl, (1, steps, m.nu))),
+                initial_warmstart=np.array(d.qacc_warmstart)[None],
+                state=states,
+                sensordata=np.empty((1, steps, m.nsensordata)),
+                nstep=steps,
+                skip_checks=True,
             )
             qpos[:] = states[0, :, 1 : 1 + m.nq]
             qvel[:] = states[0, :, 1 + m.nq : 1 + m.nq + m.nv]
