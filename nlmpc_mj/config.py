@@ -14,7 +14,7 @@ Matrix = tuple[tuple[float, ...], ...]
 
 ControllerType = Literal["nlmpc", "linearised", "samson", "astolfi"]
 SolverName = Literal["sqp", "ipopt", "rti"]
-QpSolverName = Literal["auto", "daqp", "qrqp"]
+QpSolverName = Literal["daqp", "qrqp"]
 Transcription = Literal["single_shooting", "multiple_shooting"]
 Discretisation = Literal["exact", "rk4"]
 
@@ -77,10 +77,19 @@ class ControllerConfig:
         ),
     )
     qp_solver: QpSolverName = field(
-        default="auto",
+        default="daqp",
+        metadata=doc("QP solver of sqp and rti: daqp (dual active set, dense) or qrqp (CasADi's active set)."),
+    )
+    qp_retry: bool = field(
+        default=True,
+        metadata=doc("sqp/rti with daqp: retry a failed solve with qrqp before falling back on the last plan."),
+    )
+    line_search_steps: int | None = field(
+        default=None,
         metadata=doc(
-            "QP solver of sqp and rti: daqp (dual active set, dense), qrqp (CasADi's active set), or auto: "
-            "qrqp where a terminal constraint or position box can make a linearised QP infeasible, else daqp."
+            "sqp: backtracking steps of the line search before a step is taken anyway (sqpmethod "
+            "max_iter_ls). Default: 10 with daqp, 3 with qrqp.",
+            minimum=1,
         ),
     )
     stationarity_tol: float = field(

@@ -9,7 +9,7 @@ import pytest
 from nlmpc_mj import unicycle
 from nlmpc_mj.config import ControllerConfig
 from nlmpc_mj.controllers.nlp import build_nlp, gauss_newton_hessian, parameter_vector
-from nlmpc_mj.controllers.solvers import nlp_solver, resolve_qp_solver, succeeded
+from nlmpc_mj.controllers.solvers import nlp_solver, succeeded
 
 X0 = np.array([-0.5, 0.5, 1.0])
 U_PREV = np.array([0.1, 0.1])
@@ -61,7 +61,7 @@ def solve(cfg, refs=None, solver=None):
     pb = build_nlp(cfg)
     name = solver or cfg.solver
     hess = gauss_newton_hessian(pb) if name == "sqp" else None
-    S = nlp_solver(pb.nlp, name, 500, hess, cfg.jit, resolve_qp_solver(cfg), cfg.stationarity_tol)
+    S = nlp_solver(pb.nlp, name, 500, hess, cfg.jit, cfg.qp_solver, cfg.stationarity_tol)
     refs = np.zeros((cfg.prediction_horizon, 3)) if refs is None else refs
     par = parameter_vector(X0, U_PREV, refs)
     sol = S(
@@ -88,6 +88,7 @@ def test_constraints_hold_in_the_solution(solver, transcription):
     cfg = dataclasses.replace(
         ControllerConfig(dt=0.2, prediction_horizon=10, control_horizon=10, **CONSTRAINED),
         transcription=transcription,
+        qp_solver="qrqp",  # daqp gets no step from the infeasible first QP; the controller retries with qrqp
     )
     _, X, U = solve(cfg, solver=solver)
     m = cfg.m

@@ -2,14 +2,15 @@
 the QP solver choice; the single-call sample function; compiled and interpreted Hessians agree;
 failure handling is unchanged."""
 
+from pathlib import Path
+
 import casadi as ca
 import numpy as np
 import pytest
 
-from nlmpc_mj import run_experiment
+from nlmpc_mj import load_config, run_experiment
 from nlmpc_mj.controllers import compiled, make_controller
 from nlmpc_mj.controllers.nlp import parameter_vector
-from nlmpc_mj.controllers.solvers import resolve_qp_solver
 from nlmpc_mj.references import make_reference
 
 FAST = {
@@ -29,16 +30,31 @@ def test_fast_solver_reaches_the_ipopt_closed_loop(paper_config, stem, overrides
     assert fast.metrics["solver_failures"] == 0
 
 
-def test_auto_picks_qrqp_where_daqp_diverges_on_an_infeasible_linearisation(paper_config):
-    """Fig. 9's first QP (terminal constraint linearised at the initial input) has no feasible step."""
-    cfg = paper_config("fig09_exponential_terminal_constraint")
-    assert resolve_qp_solver(cfg.controller) == "qrqp"
-    assert resolve_qp_solver(paper_config("fig07_exponential").controller) == "daqp"
-    reference = run_experiment(paper_config("fig09_exponential_terminal_constraint", 'controller.solver="ipopt"'))
-    auto = run_experiment(cfg)
-    assert np.max(np.abs(auto.poses - reference.poses)) <= 1e-3
-    forced = run_experiment(paper_config("fig09_exponential_terminal_constraint", 'controller.qp_solver="daqp"'))
-    assert forced.metrics["solver_failures"] > 0
+PAPER_NLMPC = sorted(
+    path.stem
+    for path in (Path(__file__).resolve().parent.parent / "experiments" / "paper").glob("*.toml")
+    if load_config(path).controller.type == "nlmpc"
+)
+
+
+@pytest.mark.parametrize("stem", PAPER_NLMPC)
+def test_the_default_solver_reaches_ipopt_on_every_paper_experiment(paper_config, stem):
+    reference = run_experiment(paper_config(stem, 'controller.solver="ipopt"'))
+    default = run_experiment(paper_config(stem))
+    assert np.max(np.abs(default.poses - reference.poses)) <= 1e-3
+    assert default.metrics["solver_failures"] == reference.metrics["solver_failures"] == 0
+
+
+@pytest.mark.parametrize("stem", ["fig09_exponential_terminal_constraint", "nlmpc_from_2_-1_1"])
+def test_the_deeper_line_search_reaches_ipopt_where_three_steps_did_not(paper_config, stem):
+    """Fig. 9's first QP (the terminal constraint linearised at the initial input) has no feasible step,
+    and from [2, -1, 1] a forced step leads to a local minimum of twice IPOPT's cost (measured)."""
+    reference = run_experiment(paper_config(stem, 'controller.solver="ipopt"'))
+    default = run_experiment(paper_config(stem))
+    assert np.max(np.abs(default.poses - reference.poses)) <= 1e-3
+    assert default.metrics["solver_failures"] == 0
+    shallow = run_experiment(paper_config(stem, "controller.line_search_steps=3", "controller.qp_retry=false"))
+    assert np.max(np.abs(shallow.poses - reference.poses)) > 0.1
 
 
 def test_rti_takes_one_iteration_per_sample_and_still_converges(paper_config):
@@ -95,6 +111,27 @@ def test_a_solve_at_the_optimum_stops_at_once(paper_config):
     assert r.metrics["integrated_error"] == pytest.approx(0.0, abs=1e-12)
 
 
+def test_a_failed_daqp_solve_is_retried_with_qrqp(paper_config):
+    """Terminal constraint, position box, input-rate and asymmetric input bounds: daqp gets no step
+    from the infeasible first QP (measured: all 10 solves fail without the retry)."""
+    overrides = [
+        "controller.position_box=[-0.8, 0.4, -0.1, 0.8]",
+        "controller.u_bounds=[-1.0, 1.5]",
+        "controller.w_bounds=[-2.0, 1.5]",
+        "controller.du_max=[0.5, 1.0]",
+        "controller.weight_growth=2.0",
+        "duration=2.0",
+    ]
+    qrqp = run_experiment(paper_config("fig08_terminal_constraint", *overrides, 'controller.qp_solver="qrqp"'))
+    default = run_experiment(paper_config("fig08_terminal_constraint", *overrides))
+    assert default.control.records[0].status == "qrqp retry: Solve_Succeeded"
+    assert default.metrics["solver_failures"] == 0
+    assert np.max(np.abs(default.poses - qrqp.poses)) <= 1e-6
+    alone = run_experiment(paper_config("fig08_terminal_constraint", *overrides, "controller.qp_retry=false"))
+    assert alone.metrics["solver_failures"] == 10
+    np.testing.assert_allclose(alone.poses[-1], [-0.5, 0.5, 1.0])  # no plan was ever solved: it stood still
+
+
 @pytest.mark.parametrize("solver", ["rti", "sqp"])
 def test_failure_handling_is_unchanged_for_every_solver(paper_config, solver):
     cfg = paper_config(
@@ -120,9 +157,10 @@ def test_an_evaluation_error_inside_casadi_is_a_failed_solve(paper_config, monke
         raise RuntimeError("Error in Function::call for 'nlmpc_sample': NaN detected\nmore")
 
     monkeypatch.setattr(controller, "_sample", broken)
+    monkeypatch.setattr(controller, "_retry", broken)
     u, record = controller.compute(0.0, np.array([-0.5, 0.5, 1.0]))
     assert not record.success and record.fallback
-    assert record.status.startswith("error: Error in Function::call")
+    assert record.status.startswith("qrqp retry: error: Error in Function::call")
     np.testing.assert_array_equal(u, 0.0)  # no plan solved yet: stop
     np.testing.assert_allclose(record.predicted_states[0], [-0.5, 0.5, 1.0])
     assert isinstance(ca.DM(record.predicted_inputs), ca.DM)

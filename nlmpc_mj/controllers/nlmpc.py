@@ -8,9 +8,10 @@ import numpy as np
 
 from nlmpc_mj.config import ControllerConfig
 from nlmpc_mj.controllers.base import SolveRecord
+from nlmpc_mj.controllers.compiled import compile_function
 from nlmpc_mj.controllers.nlp import build_nlp, gauss_newton_hessian
 from nlmpc_mj.controllers.plan import PlanBuffer
-from nlmpc_mj.controllers.solvers import nlp_solver, resolve_qp_solver, solve_function, succeeded
+from nlmpc_mj.controllers.solvers import nlp_solver, solve_function, succeeded
 from nlmpc_mj.references import Reference
 
 
@@ -30,13 +31,24 @@ class Nlmpc:
         self.problem = build_nlp(cfg)
         pb = self.problem
         hess = gauss_newton_hessian(pb) if cfg.solver in ("sqp", "rti") else None
-        self.qp_solver = resolve_qp_solver(cfg)
-        self.solver = nlp_solver(pb.nlp, cfg.solver, cfg.max_iter, hess, cfg.jit, self.qp_solver, cfg.stationarity_tol)
+        if hess is not None and cfg.jit:
+            hess = compile_function(hess).function  # compiled once, shared with the retry solver
+        self.solver = nlp_solver(
+            pb.nlp, cfg.solver, cfg.max_iter, hess, False, cfg.qp_solver, cfg.stationarity_tol, cfg.line_search_steps
+        )
         self._sample, self._layout = solve_function(pb, self.solver)
+        self._retry = None
+        if cfg.solver != "ipopt" and cfg.qp_solver == "daqp" and cfg.qp_retry:
+            # daqp returns no usable step from an infeasible QP (a linearised terminal constraint or
+            # position box at a poor warm start); qrqp's bounded step lets the line search recover.
+            retry = nlp_solver(pb.nlp, cfg.solver, cfg.max_iter, hess, False, "qrqp", cfg.stationarity_tol)
+            self._retry, _ = solve_function(pb, retry)
         # Preparation: a first call allocates CasADi's and the QP solver's work memory and loads their
         # code, which made the first sample about 30% slower. A solve at the origin (already optimal)
         # does that here; solves keep no state between calls, so results do not change.
-        self._sample(np.zeros(self._sample.size1_in(0)))
+        for sample in (self._sample, self._retry):
+            if sample is not None:
+                sample(np.zeros(sample.size1_in(0)))
         self.u_prev = np.asarray(initial_input, dtype=float).copy()
         self.plan = PlanBuffer(cfg.m, self.u_prev)
         self._steps = np.arange(1, cfg.prediction_horizon + 1) * self.dt
@@ -47,16 +59,10 @@ class Nlmpc:
         refs = self.reference.state(t + self._steps)
         z = np.concatenate([state, self.u_prev, np.asarray(refs).ravel(), self.plan.shifted().ravel()])
         start = time.perf_counter()
-        try:
-            out = self._sample(z).full().ravel()  # warm start, solve and unpack: one call into CasADi
-            stats = _stats(self._sample)
-            w, cost, gap, X, U = self._layout.split(out)
-            ok = succeeded(stats, gap, rti=self.cfg.solver == "rti") and bool(np.all(np.isfinite(w)))
-        except RuntimeError as exc:  # an evaluation error inside CasADi: a failed solve, not a crash
-            stats, ok, cost = {"return_status": f"error: {exc}".splitlines()[0]}, False, np.nan
-            params = z[: self._layout.n_params]
-            guess = pb.guess(state, self.plan.shifted().T)
-            X, U = (np.asarray(v).T for v in pb.unpack(guess, params))
+        ok, stats, cost, X, U = self._solve(self._sample, z, state)
+        if not ok and self._retry is not None:
+            ok, stats, cost, X, U = self._solve(self._retry, z, state)
+            stats["return_status"] = f"qrqp retry: {stats.get('return_status', 'unknown')}"
         elapsed = time.perf_counter() - start
         u = self.plan.accept(U[: pb.control_horizon]) if ok else self.plan.fallback()
         self.u_prev = u
@@ -71,6 +77,20 @@ class Nlmpc:
             fallback=not ok,
         )
         return u, record
+
+    def _solve(self, sample, z: np.ndarray, state: np.ndarray) -> tuple[bool, dict, float, np.ndarray, np.ndarray]:
+        """One call of a sample function: (usable, stats, cost, X (p+1, 3), U (p, 2)); never raises."""
+        try:
+            out = sample(z).full().ravel()  # warm start, solve and unpack: one call into CasADi
+            stats = _stats(sample)
+            w, cost, gap, X, U = self._layout.split(out)
+            ok = succeeded(stats, gap, rti=self.cfg.solver == "rti") and bool(np.all(np.isfinite(w)))
+            return ok, stats, cost, X, U
+        except RuntimeError as exc:  # an evaluation error inside CasADi: a failed solve, not a crash
+            pb = self.problem
+            guess = pb.guess(state, self.plan.shifted().T)
+            X, U = (np.asarray(v).T for v in pb.unpack(guess, z[: self._layout.n_params]))
+            return False, {"return_status": f"error: {exc}".splitlines()[0]}, np.nan, X, U
 
 
 def _stats(solver) -> dict:

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from nlmpc_mj.config import ControllerConfig, QpSolverName, SolverName
+from nlmpc_mj.config import QpSolverName, SolverName
 from nlmpc_mj.controllers.compiled import compile_function
 from nlmpc_mj.controllers.nlp import NU, NX, NlpProblem
 
@@ -23,8 +23,9 @@ def nlp_solver(
     max_iter: int,
     hess_lag: ca.Function | None = None,
     jit: bool = False,
-    qp_solver: QpSolverName = "qrqp",
+    qp_solver: QpSolverName = "daqp",
     stationarity_tol: float = 1e-6,
+    line_search_steps: int | None = None,
 ) -> ca.Function:
     """An ``nlpsol`` for the NLMPC problem that never raises on a failed solve.
 
@@ -34,14 +35,24 @@ def nlp_solver(
         max_iter: Iteration limit (ignored by "rti").
         hess_lag: For "sqp" and "rti", the (Gauss-Newton) Hessian of the Lagrangian.
         jit: Compile ``hess_lag`` to C (cached between runs; interpreted if there is no compiler).
-        qp_solver: The QP solver of "sqp" and "rti" ("auto" is resolved by :func:`resolve_qp_solver`).
+        qp_solver: The QP solver of "sqp" and "rti".
         stationarity_tol: sqpmethod's tol_du.
+        line_search_steps: sqpmethod's max_iter_ls; None for :data:`LINE_SEARCH_STEPS` of the QP solver.
     """
     if jit and hess_lag is not None and solver != "ipopt":
         hess_lag = compile_function(hess_lag).function
     plugin = {"sqp": "sqpmethod", "rti": "sqpmethod"}.get(solver, solver)
-    return ca.nlpsol("nlmpc", plugin, nlp, _options(solver, max_iter, hess_lag, qp_solver, stationarity_tol))
+    opts = _options(solver, max_iter, hess_lag, qp_solver, stationarity_tol, line_search_steps)
+    return ca.nlpsol("nlmpc", plugin, nlp, opts)
 
+
+LINE_SEARCH_STEPS = {"daqp": 10, "qrqp": 3}
+"""Default backtracking steps of sqpmethod's line search (max_iter_ls); when they run out, it takes
+the step anyway. With CasADi's default of 3 and daqp, such steps took the first solve from
+[2, -1, 1] into a local minimum of twice IPOPT's cost (131.6 vs 67.0) and made fig. 9 diverge from
+its infeasible first QP (50 of 50 solves failed); with 10, every paper experiment reaches IPOPT's
+closed loop. With qrqp, 10 made sqpmethod iterate on until max_iter on fig. 9's rank-deficient QPs
+at the origin (solves of up to 340 ms), so qrqp keeps 3."""
 
 QP_OPTIONS: dict[str, dict] = {
     "daqp": {"error_on_fail": False},
@@ -49,21 +60,13 @@ QP_OPTIONS: dict[str, dict] = {
 }
 
 
-def resolve_qp_solver(cfg: ControllerConfig) -> QpSolverName:
-    """The QP solver "auto" stands for: daqp, unless a constraint's linearisation can be infeasible.
-
-    A terminal constraint or position box linearised at a poor warm start can leave no QP-feasible step
-    within the input bounds (fig. 9's first sample). daqp then reports infeasibility and returns no
-    usable step, and sqpmethod diverged; qrqp returns a bounded step from which the line search
-    recovered. Input bounds, input-rate bounds and the multiple-shooting dynamics are always feasible.
-    """
-    if cfg.qp_solver != "auto":
-        return cfg.qp_solver
-    return "qrqp" if cfg.terminal_constraint or cfg.position_box is not None else "daqp"
-
-
 def _options(
-    solver: SolverName, max_iter: int, hess_lag, qp_solver: QpSolverName = "daqp", stationarity_tol: float = 1e-6
+    solver: SolverName,
+    max_iter: int,
+    hess_lag,
+    qp_solver: QpSolverName = "daqp",
+    stationarity_tol: float = 1e-6,
+    line_search_steps: int | None = None,
 ) -> dict:
     if solver == "ipopt":
         return {
@@ -78,6 +81,7 @@ def _options(
         "qpsol_options": dict(QP_OPTIONS[qp_solver]),
         "max_iter": 1 if solver == "rti" else max_iter,
         "tol_du": stationarity_tol,
+        "max_iter_ls": line_search_steps or LINE_SEARCH_STEPS[qp_solver],
         "print_header": False,
         "print_iteration": False,
         "print_status": False,
