@@ -4,6 +4,8 @@ Run: python benchmarks/solve_time.py [--repeats N] [--json FILE]
 
 Each configuration is run in closed loop on the ideal plant `repeats` times; the per-solve wall
 times of all repeats are pooled (a solve is the one call into CasADi plus the status checks).
+median / p95 / p99 / max are over the warm-started solves; the first solve of a run is cold (no
+previous plan: the initial input held), and is reported apart (median over runs) and in "p99 all".
 Printed: build time (controller construction) with a cold compile cache (an empty temporary one)
 and a warm one, median / p95 / p99 / max solve time, solver failures, the closed-loop real-time
 factor, the largest state difference against the IPOPT closed loop, and the integrated error (RTI's
@@ -45,7 +47,7 @@ def bench(stem: str, solver: str, transcription: str, repeats: int) -> dict[str,
     reference_run = run_experiment(
         load_config(PAPER / f"{stem}.toml", [*SOLVERS["ipopt"], f"controller.transcription={transcription}"])
     )
-    builds, solves, rtfs, failures = [], [], [], 0
+    builds, solves, firsts, rtfs, failures = [], [], [], [], 0
     with tempfile.TemporaryDirectory() as cache:
         os.environ["NLMPC_MJ_CACHE"] = cache
         start = time.perf_counter()
@@ -59,10 +61,12 @@ def bench(stem: str, solver: str, transcription: str, repeats: int) -> dict[str,
         controller = make_controller(cfg, reference)
         builds.append(time.perf_counter() - start)
         result = simulate(cfg, make_plant(cfg), controller, reference, NullLogger())
-        solves.extend(1e3 * r.solve_time for r in result.control.records)
+        times = [1e3 * r.solve_time for r in result.control.records]
+        firsts.append(times[0])  # cold: no previous plan, the initial input held
+        solves.extend(times[1:])
         rtfs.append(result.metrics["real_time_factor"])
         failures += result.metrics["solver_failures"]
-    s = np.array(solves)
+    s, every = np.array(solves), np.array(solves + firsts)
     ipopt_ie = reference_run.metrics["integrated_error"]
     return {
         "experiment": stem,
@@ -75,6 +79,8 @@ def bench(stem: str, solver: str, transcription: str, repeats: int) -> dict[str,
         "p95_ms": float(np.percentile(s, 95)),
         "p99_ms": float(np.percentile(s, 99)),
         "max_ms": float(np.max(s)),
+        "first_solve_ms": float(np.median(firsts)),
+        "p99_all_ms": float(np.percentile(every, 99)),
         "failures": failures,
         "real_time_factor": float(np.median(rtfs)),
         "max_state_diff_vs_ipopt": float(np.max(np.abs(result.poses - reference_run.poses))),
@@ -109,6 +115,8 @@ def main() -> None:
         ("p95 ms", "p95_ms", ".3f"),
         ("p99 ms", "p99_ms", ".3f"),
         ("max ms", "max_ms", ".3f"),
+        ("first ms", "first_solve_ms", ".3f"),
+        ("p99 all", "p99_all_ms", ".3f"),
         ("fails", "failures", "d"),
         ("RTF", "real_time_factor", ".1f"),
         ("dx ipopt", "max_state_diff_vs_ipopt", ".1e"),
@@ -124,7 +132,8 @@ def main() -> None:
     fig07, fig11 = default["fig07_exponential"], default["fig11_tracking_exponential"]
     for name, value, target in [
         ("fig07 median ms", fig07["median_ms"], 0.25),
-        ("fig07 p99 ms", fig07["p99_ms"], 1.0),
+        ("fig07 p99 ms (warm-started)", fig07["p99_ms"], 1.0),
+        ("fig07 p99 ms (all, with the cold first solve)", fig07["p99_all_ms"], 1.0),
         ("fig11 median ms", fig11["median_ms"], 0.5),
     ]:
         print(f"target {name}: {value:.3f} (<= {target}: {'met' if value <= target else 'NOT met'})")

@@ -79,3 +79,19 @@ def test_a_corrupt_cached_library_falls_back(function, cache):
     library.write_bytes(b"not a shared library")
     result = compiled.compile_function(function)
     assert not result.compiled and result.reason.startswith("cannot load probe_")
+
+
+def test_a_function_compiled_with_its_jacobian_differentiates_like_the_interpreted_one(function, cache):
+    if compiled.compiler() is None:
+        pytest.skip("no C compiler")
+    result = compiled.compile_function(function, with_jacobian=True)
+    assert result.compiled
+    x = ca.MX.sym("x", 3)
+    jac = ca.Function("J", [x], [ca.jacobian(result.function(x), x)])
+    point = np.array([0.3, -1.2, 2.0])
+    # d/dx of [sin(x0) x1, x2^3 / (1 + x0^2)], by hand
+    expected = [
+        [np.cos(0.3) * -1.2, np.sin(0.3), 0.0],
+        [-(8.0 * 2 * 0.3) / 1.09**2, 0.0, 3 * 4.0 / 1.09],
+    ]
+    np.testing.assert_allclose(jac(point).full(), expected, rtol=1e-12)

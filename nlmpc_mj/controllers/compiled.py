@@ -63,13 +63,21 @@ def compiler() -> list[str] | None:
     return None
 
 
-def compile_function(function: ca.Function) -> Compiled:
-    """``function`` compiled (or loaded from the cache); the interpreted one if that is not possible."""
+def compile_function(function: ca.Function, with_jacobian: bool = False) -> Compiled:
+    """``function`` compiled (or loaded from the cache); the interpreted one if that is not possible.
+
+    Args:
+        function: An SX Function.
+        with_jacobian: Also compile its Jacobian (``jac_<name>``), which CasADi then uses for the
+            derivatives of the loaded Function (without it, they would need finite differences).
+    """
     command = compiler()
     if command is None:
         return _fallback(function, "no C compiler on PATH")
     generator = ca.CodeGenerator(f"{function.name()}.c", {"with_header": False})
     generator.add(function)
+    if with_jacobian:
+        generator.add(function.jacobian())
     source = generator.dump()
     key = hashlib.sha256("\0".join([source, *command, *FLAGS, ca.__version__, sys.platform]).encode()).hexdigest()
     library = cache_dir() / f"{function.name()}_{key[:20]}.so"

@@ -8,10 +8,9 @@ import numpy as np
 
 from nlmpc_mj.config import ControllerConfig
 from nlmpc_mj.controllers.base import SolveRecord
-from nlmpc_mj.controllers.compiled import compile_function
 from nlmpc_mj.controllers.nlp import build_nlp, gauss_newton_hessian
 from nlmpc_mj.controllers.plan import PlanBuffer
-from nlmpc_mj.controllers.solvers import nlp_solver, solve_function, succeeded
+from nlmpc_mj.controllers.solvers import compile_nlp, nlp_solver, solve_function, succeeded
 from nlmpc_mj.references import Reference
 
 
@@ -31,17 +30,18 @@ class Nlmpc:
         self.problem = build_nlp(cfg)
         pb = self.problem
         hess = gauss_newton_hessian(pb) if cfg.solver in ("sqp", "rti") else None
-        if hess is not None and cfg.jit:
-            hess = compile_function(hess).function  # compiled once, shared with the retry solver
+        nlp = pb.nlp
+        if cfg.jit and cfg.solver != "ipopt":
+            nlp, hess = compile_nlp(nlp, hess)  # compiled once, shared with the retry solver
         self.solver = nlp_solver(
-            pb.nlp, cfg.solver, cfg.max_iter, hess, False, cfg.qp_solver, cfg.stationarity_tol, cfg.line_search_steps
+            nlp, cfg.solver, cfg.max_iter, hess, False, cfg.qp_solver, cfg.stationarity_tol, cfg.line_search_steps
         )
         self._sample, self._layout = solve_function(pb, self.solver)
         self._retry = None
         if cfg.solver != "ipopt" and cfg.qp_solver == "daqp" and cfg.qp_retry:
             # daqp returns no usable step from an infeasible QP (a linearised terminal constraint or
             # position box at a poor warm start); qrqp's bounded step lets the line search recover.
-            retry = nlp_solver(pb.nlp, cfg.solver, cfg.max_iter, hess, False, "qrqp", cfg.stationarity_tol)
+            retry = nlp_solver(nlp, cfg.solver, cfg.max_iter, hess, False, "qrqp", cfg.stationarity_tol)
             self._retry, _ = solve_function(pb, retry)
         # Preparation: a first call allocates CasADi's and the QP solver's work memory and loads their
         # code, which made the first sample about 30% slower. A solve at the origin (already optimal)

@@ -34,16 +34,36 @@ def nlp_solver(
         solver: "sqp", "rti" (one SQP iteration) or "ipopt".
         max_iter: Iteration limit (ignored by "rti").
         hess_lag: For "sqp" and "rti", the (Gauss-Newton) Hessian of the Lagrangian.
-        jit: Compile ``hess_lag`` to C (cached between runs; interpreted if there is no compiler).
+        jit: Compile f, g, their Jacobian and ``hess_lag`` to C (:func:`compile_nlp`; ignored by "ipopt").
         qp_solver: The QP solver of "sqp" and "rti".
         stationarity_tol: sqpmethod's tol_du.
         line_search_steps: sqpmethod's max_iter_ls; None for :data:`LINE_SEARCH_STEPS` of the QP solver.
     """
-    if jit and hess_lag is not None and solver != "ipopt":
-        hess_lag = compile_function(hess_lag).function
+    if jit and solver != "ipopt":
+        nlp, hess_lag = compile_nlp(nlp, hess_lag)
     plugin = {"sqp": "sqpmethod", "rti": "sqpmethod"}.get(solver, solver)
     opts = _options(solver, max_iter, hess_lag, qp_solver, stationarity_tol, line_search_steps)
     return ca.nlpsol("nlmpc", plugin, nlp, opts)
+
+
+def compile_nlp(nlp: dict, hess_lag: ca.Function | None) -> tuple[dict, ca.Function | None]:
+    """The NLP with everything sqpmethod evaluates compiled to C and cached (see ``compiled``).
+
+    f and g, with their Jacobian, become one library called from an MX NLP; the Hessian another.
+    Interpreted by CasADi's SX virtual machine, the Gauss-Newton Hessian took 17-29 us per evaluation
+    and f, g and the Jacobian 4-5 us per SQP iteration; compiled, 2 us and 2 us. Each part that does not
+    compile stays interpreted, with the same numbers.
+    """
+    w, p = nlp["x"], nlp["p"]
+    fg = ca.Function("nlp_fg", [w, p], [nlp["f"], nlp["g"]], ["x", "p"], ["f", "g"])
+    built = compile_function(fg, with_jacobian=True)
+    if built.compiled:
+        W, P = ca.MX.sym("w", w.numel()), ca.MX.sym("p", p.numel())
+        f, g = built.function(W, P)
+        nlp = {"x": W, "p": P, "f": f, "g": g}
+    if hess_lag is not None:
+        hess_lag = compile_function(hess_lag).function
+    return nlp, hess_lag
 
 
 LINE_SEARCH_STEPS = {"daqp": 10, "qrqp": 3}
