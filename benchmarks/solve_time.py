@@ -36,7 +36,7 @@ SOLVERS = {  # name: overrides
     "ipopt": ['controller.solver="ipopt"'],
     "sqp-qrqp-interp": ['controller.solver="sqp"', 'controller.qp_solver="qrqp"', "controller.jit=false"],
     "sqp-interp": ['controller.solver="sqp"', "controller.jit=false"],
-    "sqp": ['controller.solver="sqp"'],  # the default: daqp (auto), Hessian compiled
+    "sqp": ['controller.solver="sqp"'],  # the default: daqp, compiled
     "rti": ['controller.solver="rti"'],
 }
 TRANSCRIPTIONS = ["single_shooting", "multiple_shooting"]
@@ -48,12 +48,18 @@ def bench(stem: str, solver: str, transcription: str, repeats: int) -> dict[str,
         load_config(PAPER / f"{stem}.toml", [*SOLVERS["ipopt"], f"controller.transcription={transcription}"])
     )
     builds, solves, firsts, rtfs, failures = [], [], [], [], 0
-    with tempfile.TemporaryDirectory() as cache:
-        os.environ["NLMPC_MJ_CACHE"] = cache
-        start = time.perf_counter()
-        make_controller(cfg, make_reference(cfg.reference, cfg.duration + 10.0))
-        cold = time.perf_counter() - start
-    del os.environ["NLMPC_MJ_CACHE"]
+    user_cache = os.environ.get("NLMPC_MJ_CACHE")
+    try:
+        with tempfile.TemporaryDirectory() as cache:
+            os.environ["NLMPC_MJ_CACHE"] = cache
+            start = time.perf_counter()
+            make_controller(cfg, make_reference(cfg.reference, cfg.duration + 10.0))
+            cold = time.perf_counter() - start
+    finally:
+        if user_cache is None:
+            os.environ.pop("NLMPC_MJ_CACHE", None)
+        else:
+            os.environ["NLMPC_MJ_CACHE"] = user_cache
     make_controller(cfg, make_reference(cfg.reference, cfg.duration + 10.0))  # fill the user's cache
     for _ in range(repeats):
         reference = make_reference(cfg.reference, cfg.duration + 10.0)

@@ -88,7 +88,7 @@ class ControllerConfig:
         default=None,
         metadata=doc(
             "sqp: backtracking steps of the line search before a step is taken anyway (sqpmethod "
-            "max_iter_ls). Default: 10 with daqp, 3 with qrqp.",
+            "max_iter_ls). Default: 10 with daqp, 3 with qrqp (and in the qrqp retry).",
             minimum=1,
         ),
     )
@@ -103,8 +103,9 @@ class ControllerConfig:
     jit: bool = field(
         default=True,
         metadata=doc(
-            "Compile the Gauss-Newton Hessian to C with the system compiler, cached between runs "
-            "($NLMPC_MJ_CACHE or ~/.cache/nlmpc-mj); runs interpreted if there is no compiler."
+            "sqp and rti: compile f, g, their Jacobian and the Gauss-Newton Hessian to C with the system "
+            "compiler ($CC, $CFLAGS), cached between runs ($NLMPC_MJ_CACHE or ~/.cache/nlmpc-mj); they run "
+            "interpreted if there is no compiler. ipopt, the reference, always runs interpreted."
         ),
     )
     transcription: Transcription = field(

@@ -1,5 +1,7 @@
 """Compiling CasADi Functions to C: same numbers as interpreted, cached between runs, clean fallbacks."""
 
+import hashlib
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -31,7 +33,7 @@ def test_compiled_function_matches_the_interpreted_one_and_is_cached(function, c
     second = compiled.compile_function(function)
     assert second.compiled and second.cache_hit
     np.testing.assert_allclose(second.function(x).full().ravel(), expected, rtol=1e-14)
-    assert not list(cache.glob("tmp*")), "no temporary files left behind"
+    assert not list(cache.glob(".build-*")), "no temporary files left behind"
 
 
 def test_a_changed_function_gets_its_own_library(function, cache):
@@ -52,12 +54,22 @@ def test_without_a_compiler_the_function_runs_interpreted(function, cache, monke
     assert result.reason == "no C compiler on PATH" and compiled.fallbacks[-1] == result.reason
 
 
-def test_a_failing_compiler_is_reported_and_the_function_runs_interpreted(function, cache, monkeypatch, capsys):
+def test_a_failing_compiler_is_reported_once_and_the_function_runs_interpreted(function, cache, monkeypatch, capsys):
     monkeypatch.setenv("CC", "false")  # exists on PATH, exits 1
-    result = compiled.compile_function(function)
-    assert not result.compiled and result.function is function
-    assert result.reason.startswith("false failed (1)")
+    monkeypatch.setattr(compiled, "_warned", set())
+    for _ in range(2):
+        result = compiled.compile_function(function)
+        assert not result.compiled and result.function is function
+        assert result.reason.startswith("false failed (1)")
+    err = capsys.readouterr().err
+    assert err.count("warning: running probe interpreted: false failed (1)") == 1
     assert not list(cache.glob("*.so"))
+
+
+def test_a_cc_that_is_not_on_path_is_named(function, cache, monkeypatch):
+    monkeypatch.setenv("CC", "no-such-cc -O3")
+    result = compiled.compile_function(function)
+    assert not result.compiled and result.reason == "$CC (no-such-cc -O3) not found on PATH"
 
 
 def test_an_unwritable_cache_falls_back(function, tmp_path, monkeypatch):
@@ -71,14 +83,32 @@ def test_an_unwritable_cache_falls_back(function, tmp_path, monkeypatch):
     assert result.reason.startswith("cannot write the compile cache")
 
 
-def test_a_corrupt_cached_library_falls_back(function, cache):
+@pytest.mark.parametrize("damage", ["garbage", "truncated", "garbage with a matching digest"])
+def test_a_damaged_cached_library_is_rebuilt(function, cache, damage):
+    """A truncated library would crash the process when loaded (SIGBUS); the digest catches it first."""
     if compiled.compiler() is None:
         pytest.skip("no C compiler")
     compiled.compile_function(function)
     (library,) = cache.glob("probe_*.so")
-    library.write_bytes(b"not a shared library")
+    good = library.read_bytes()
+    bad = good[:4000] if damage == "truncated" else b"not a shared library"
+    library.unlink()  # a new inode: this process may still map the old one
+    library.write_bytes(bad)
+    if damage == "garbage with a matching digest":
+        library.with_suffix(".sha256").write_text(hashlib.sha256(bad).hexdigest())
     result = compiled.compile_function(function)
-    assert not result.compiled and result.reason.startswith("cannot load probe_")
+    assert result.compiled and not result.cache_hit
+    np.testing.assert_allclose(result.function([0.3, -1.2, 2.0]).full().ravel(), [np.sin(0.3) * -1.2, 8.0 / 1.09])
+    assert library.read_bytes() != bad
+
+
+def test_cflags_and_the_machine_are_part_of_the_key(function, cache, monkeypatch):
+    if compiled.compiler() is None:
+        pytest.skip("no C compiler")
+    compiled.compile_function(function)
+    monkeypatch.setenv("CFLAGS", "-O1")
+    assert not compiled.compile_function(function).cache_hit
+    assert len(list(cache.glob("probe_*.so"))) == 2
 
 
 def test_a_function_compiled_with_its_jacobian_differentiates_like_the_interpreted_one(function, cache):

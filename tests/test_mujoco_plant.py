@@ -239,3 +239,23 @@ def test_vectorised_body_poses_equal_mj_kinematics():
     np.testing.assert_allclose(
         quat[0] * np.sign(quat[0][:, :1]), scratch.xquat * np.sign(scratch.xquat[:, :1]), atol=1e-12
     )
+
+
+def test_the_rollout_hot_path_equals_stepping_with_mj_step():
+    """advance() steps hold intervals with a persistent mujoco.rollout.Rollout; a plain loop must agree."""
+    import mujoco
+
+    cfg = load_config(MUJOCO / "fig07_exponential.toml")
+    fast, slow = MujocoPlant(cfg), MujocoPlant(cfg)
+    for command in ([0.5, 1.0], [-0.3, -2.0]):
+        fast.apply(np.array(command))
+        slow.apply(np.array(command))
+        poses = fast.advance(100)
+        expected = []
+        for _ in range(100):
+            mujoco.mj_step(slow.model, slow.data)
+            expected.append(slow.data.qpos[:2].copy())
+        np.testing.assert_array_equal(poses[:, :2], np.array(expected))
+        np.testing.assert_array_equal(fast.data.qpos, slow.data.qpos)
+        np.testing.assert_array_equal(fast.data.qvel, slow.data.qvel)
+        assert fast.data.time == slow.data.time

@@ -4,7 +4,6 @@ failure handling is unchanged."""
 
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 import pytest
 
@@ -12,6 +11,10 @@ from nlmpc_mj import load_config, run_experiment
 from nlmpc_mj.controllers import compiled, make_controller
 from nlmpc_mj.controllers.nlp import parameter_vector
 from nlmpc_mj.references import make_reference
+
+EQUIVALENT = 1e-5
+"""Largest closed-loop state difference to IPOPT allowed: the issue's criterion is 1e-3, measured at most
+3.3e-6, so a regression shows long before the criterion is broken."""
 
 FAST = {
     "default": [],  # sqp, Gauss-Newton Hessian compiled, daqp
@@ -26,7 +29,7 @@ FAST = {
 def test_fast_solver_reaches_the_ipopt_closed_loop(paper_config, stem, overrides):
     reference = run_experiment(paper_config(stem, 'controller.solver="ipopt"'))
     fast = run_experiment(paper_config(stem, *overrides))
-    assert np.max(np.abs(fast.poses - reference.poses)) <= 1e-3
+    assert np.max(np.abs(fast.poses - reference.poses)) <= EQUIVALENT
     assert fast.metrics["solver_failures"] == 0
 
 
@@ -41,7 +44,7 @@ PAPER_NLMPC = sorted(
 def test_the_default_solver_reaches_ipopt_on_every_paper_experiment(paper_config, stem):
     reference = run_experiment(paper_config(stem, 'controller.solver="ipopt"'))
     default = run_experiment(paper_config(stem))
-    assert np.max(np.abs(default.poses - reference.poses)) <= 1e-3
+    assert np.max(np.abs(default.poses - reference.poses)) <= EQUIVALENT
     assert default.metrics["solver_failures"] == reference.metrics["solver_failures"] == 0
 
 
@@ -51,7 +54,7 @@ def test_the_deeper_line_search_reaches_ipopt_where_three_steps_did_not(paper_co
     and from [2, -1, 1] a forced step leads to a local minimum of twice IPOPT's cost (measured)."""
     reference = run_experiment(paper_config(stem, 'controller.solver="ipopt"'))
     default = run_experiment(paper_config(stem))
-    assert np.max(np.abs(default.poses - reference.poses)) <= 1e-3
+    assert np.max(np.abs(default.poses - reference.poses)) <= EQUIVALENT
     assert default.metrics["solver_failures"] == 0
     shallow = run_experiment(paper_config(stem, "controller.line_search_steps=3", "controller.qp_retry=false"))
     assert np.max(np.abs(shallow.poses - reference.poses)) > 0.1
@@ -163,4 +166,6 @@ def test_an_evaluation_error_inside_casadi_is_a_failed_solve(paper_config, monke
     assert record.status.startswith("qrqp retry: error: Error in Function::call")
     np.testing.assert_array_equal(u, 0.0)  # no plan solved yet: stop
     np.testing.assert_allclose(record.predicted_states[0], [-0.5, 0.5, 1.0])
-    assert isinstance(ca.DM(record.predicted_inputs), ca.DM)
+    # The record holds the warm start: the initial input over the horizon, rolled out from the state.
+    np.testing.assert_allclose(record.predicted_inputs, np.tile([0.1, 0.1], (controller.problem.horizon, 1)))
+    assert record.iterations == 0 and np.isnan(record.cost)

@@ -1,27 +1,40 @@
 """CasADi Functions compiled to C with the system's compiler, cached on disk between runs.
 
-A Function's generated C source, the compiler command and CasADi's version make the cache key; the
-shared library is stored under that key in the cache directory (``$NLMPC_MJ_CACHE``, else
-``$XDG_CACHE_HOME/nlmpc-mj/compiled``, else ``~/.cache/nlmpc-mj/compiled``) and loaded with
-``casadi.external``. Without a compiler, or when compiling fails, the interpreted Function is used
-and the reason is recorded in :data:`fallbacks` (and printed once per reason).
+A Function's generated C source, the compiler (command, flags, version), the machine and CasADi's
+version make the cache key. The shared library is stored under that key in the cache directory
+(``$NLMPC_MJ_CACHE``, else ``$XDG_CACHE_HOME/nlmpc-mj/compiled``, else ``~/.cache/nlmpc-mj/compiled``)
+with the SHA-256 of its bytes beside it, and loaded with ``casadi.external``. A library whose bytes do
+not match (truncated, overwritten) or that does not load is rebuilt once. Without a compiler, or when
+compiling fails, the interpreted Function is used and the reason is recorded in :data:`fallbacks` (and
+printed once per reason).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
+import platform
 import shlex
 import shutil
 import subprocess
 import sys
 import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 
-FLAGS = ("-O2", "-fPIC", "-shared")
+try:  # POSIX: one process compiles a key while the others wait for it
+    import fcntl
+except ImportError:  # pragma: no cover - Windows: concurrent builds of one key are wasted, not wrong
+    fcntl = None
+
+FLAGS = ("-fPIC", "-shared")
+DEFAULT_CFLAGS = "-O2"
+COMPILE_TIMEOUT = 600.0
+"""Seconds before a compile is abandoned (then the Function runs interpreted)."""
 fallbacks: list[str] = []
 """Why a Function ran interpreted, one entry per fallback (for tests and reports)."""
 _warned: set[str] = set()
@@ -53,7 +66,7 @@ def cache_dir() -> Path:
 
 
 def compiler() -> list[str] | None:
-    """The C compiler command: ``$CC`` if set, else cc or gcc on PATH; None if there is none."""
+    """The C compiler command: ``$CC`` if set (it may hold arguments), else cc or gcc on PATH."""
     if os.environ.get("CC"):
         command = shlex.split(os.environ["CC"])
         return command if command and shutil.which(command[0]) else None
@@ -61,6 +74,20 @@ def compiler() -> list[str] | None:
         if shutil.which(name):
             return [name]
     return None
+
+
+def cflags() -> list[str]:
+    """Optimisation flags: ``$CFLAGS`` if set, else -O2."""
+    return shlex.split(os.environ.get("CFLAGS", DEFAULT_CFLAGS))
+
+
+@functools.cache
+def _compiler_version(command: tuple[str, ...]) -> str:
+    try:
+        run = subprocess.run([*command, "--version"], capture_output=True, text=True, timeout=30)
+        return run.stdout.strip().splitlines()[0] if run.stdout.strip() else ""
+    except (OSError, subprocess.SubprocessError):
+        return ""
 
 
 def compile_function(function: ca.Function, with_jacobian: bool = False) -> Compiled:
@@ -73,40 +100,86 @@ def compile_function(function: ca.Function, with_jacobian: bool = False) -> Comp
     """
     command = compiler()
     if command is None:
-        return _fallback(function, "no C compiler on PATH")
+        reason = f"$CC ({os.environ['CC']}) not found on PATH" if os.environ.get("CC") else "no C compiler on PATH"
+        return _fallback(function, reason)
     generator = ca.CodeGenerator(f"{function.name()}.c", {"with_header": False})
     generator.add(function)
     if with_jacobian:
         generator.add(function.jacobian())
     source = generator.dump()
-    key = hashlib.sha256("\0".join([source, *command, *FLAGS, ca.__version__, sys.platform]).encode()).hexdigest()
+    build = [*command, *cflags(), *FLAGS]
+    parts = [source, *build, _compiler_version(tuple(command)), ca.__version__, sys.platform, platform.machine()]
+    key = hashlib.sha256("\0".join(parts).encode()).hexdigest()
     library = cache_dir() / f"{function.name()}_{key[:20]}.so"
-    hit = library.is_file()
-    if not hit:
-        reason = _build(source, command, library)
-        if reason is not None:
+    try:
+        with _locked(library):
+            hit = _intact(library)
+            for _ in range(2):  # the cached (or fresh) library, then one rebuild if it does not load
+                if not hit:
+                    reason = _build(source, build, library, function.name())
+                    if reason is not None:
+                        return _fallback(function, reason)
+                try:
+                    return Compiled(ca.external(function.name(), str(library)), compiled=True, cache_hit=hit)
+                except RuntimeError as exc:  # intact but unloadable (built elsewhere?): rebuild once
+                    reason = f"cannot load {library.name}: {_last_line(str(exc))}"
+                    hit = False
             return _fallback(function, reason)
-    try:
-        return Compiled(ca.external(function.name(), str(library)), compiled=True, cache_hit=hit)
-    except RuntimeError as exc:  # a corrupt or foreign library: run interpreted, say why
-        return _fallback(function, f"cannot load {library.name}: {str(exc).strip().splitlines()[-1][:160]}")
-
-
-def _build(source: str, command: list[str], library: Path) -> str | None:
-    """Compile ``source`` into ``library`` atomically; the reason on failure, else None."""
-    try:
-        library.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=library.parent) as tmp:
-            src, out = Path(tmp) / "source.c", Path(tmp) / "library.so"
-            src.write_text(source)
-            run = subprocess.run([*command, *FLAGS, str(src), "-o", str(out), "-lm"], capture_output=True, text=True)
-            if run.returncode != 0:
-                last = (run.stderr.strip().splitlines() or ["no output"])[-1]
-                return f"{command[0]} failed ({run.returncode}): {last[:160]}"
-            os.replace(out, library)  # atomic: parallel workers never load a half-written library
     except OSError as exc:
-        return f"cannot write the compile cache {library.parent}: {exc.strerror}"
+        return _fallback(function, f"cannot write the compile cache {library.parent}: {exc.strerror}")
+
+
+def _intact(library: Path) -> bool:
+    """Whether ``library`` exists and its bytes match the digest written beside it."""
+    digest = library.with_suffix(".sha256")
+    try:
+        return hashlib.sha256(library.read_bytes()).hexdigest() == digest.read_text().strip()
+    except OSError:
+        return False
+
+
+def _build(source: str, build: list[str], library: Path, name: str) -> str | None:
+    """Compile ``source`` into ``library`` (and its digest) atomically; the reason on failure, else None."""
+    print(f"note: compiling {name} to C (once; cached in {library.parent})", file=sys.stderr)
+    with tempfile.TemporaryDirectory(dir=library.parent, prefix=".build-") as tmp:
+        src, out = Path(tmp) / "source.c", Path(tmp) / "library.so"
+        src.write_text(source)
+        try:
+            run = subprocess.run(
+                [*build, str(src), "-o", str(out), "-lm"], capture_output=True, text=True, timeout=COMPILE_TIMEOUT
+            )
+        except subprocess.TimeoutExpired:
+            return f"{build[0]} took longer than {COMPILE_TIMEOUT:.0f} s"
+        except OSError as exc:
+            return f"cannot run {build[0]}: {exc.strerror}"
+        if run.returncode != 0:
+            return f"{build[0]} failed ({run.returncode}): {_last_line(run.stderr) or 'no output'}"
+        digest = Path(tmp) / "library.sha256"
+        digest.write_text(hashlib.sha256(out.read_bytes()).hexdigest() + "\n")
+        # Library first, then its digest: a reader that sees the new digest also sees the new library.
+        os.replace(out, library)
+        os.replace(digest, library.with_suffix(".sha256"))
     return None
+
+
+@contextmanager
+def _locked(library: Path):
+    """Hold an exclusive lock on ``library``'s key while checking, building and loading it."""
+    library.parent.mkdir(parents=True, exist_ok=True)
+    if fcntl is None:  # pragma: no cover
+        yield
+        return
+    with open(library.with_suffix(".lock"), "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _last_line(text: str) -> str:
+    lines = text.strip().splitlines()
+    return lines[-1][:160] if lines else ""
 
 
 def _fallback(function: ca.Function, reason: str) -> Compiled:

@@ -41,6 +41,7 @@ class Nlmpc:
         if cfg.solver != "ipopt" and cfg.qp_solver == "daqp" and cfg.qp_retry:
             # daqp returns no usable step from an infeasible QP (a linearised terminal constraint or
             # position box at a poor warm start); qrqp's bounded step lets the line search recover.
+            # It keeps qrqp's own line search (LINE_SEARCH_STEPS), whatever line_search_steps says.
             retry = nlp_solver(nlp, cfg.solver, cfg.max_iter, hess, False, "qrqp", cfg.stationarity_tol)
             self._retry, _ = solve_function(pb, retry)
         # Preparation: a first call allocates CasADi's and the QP solver's work memory and loads their
@@ -61,8 +62,10 @@ class Nlmpc:
         start = time.perf_counter()
         ok, stats, cost, X, U = self._solve(self._sample, z, state)
         if not ok and self._retry is not None:
+            first = int(stats.get("iter_count", 0))
             ok, stats, cost, X, U = self._solve(self._retry, z, state)
             stats["return_status"] = f"qrqp retry: {stats.get('return_status', 'unknown')}"
+            stats["iter_count"] = first + int(stats.get("iter_count", 0))  # both solves, as the time
         elapsed = time.perf_counter() - start
         u = self.plan.accept(U[: pb.control_horizon]) if ok else self.plan.fallback()
         self.u_prev = u
