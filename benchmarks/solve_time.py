@@ -6,10 +6,11 @@ Each configuration is run in closed loop on the ideal plant `repeats` times; the
 times of all repeats are pooled (a solve is the one call into CasADi plus the status checks).
 median / p95 / p99 / max are over the warm-started solves; the first solve of a run is cold (no
 previous plan: the initial input held), and is reported apart (median over runs) and in "p99 all".
-Printed: build time (controller construction) with a cold compile cache (an empty temporary one)
-and a warm one, median / p95 / p99 / max solve time, solver failures, the closed-loop real-time
-factor, the largest state difference against the IPOPT closed loop, and the integrated error (RTI's
-loss shows there). Last, the real-time factor of fig. 7 in MuJoCo with the recording on.
+Printed: build time (controller construction) with a cold compile cache (an empty temporary one),
+a warm one (as in a new process) and again in the same process (as a sweep's next trial); median /
+p95 / p99 / max solve time, solver failures, the closed-loop real-time factor, the largest state
+difference against the IPOPT closed loop, and the integrated error (RTI's loss shows there).
+Last, the real-time factor of fig. 7 in MuJoCo with the recording on.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import numpy as np
 
 from nlmpc_mj import load_config, run_experiment
 from nlmpc_mj.controllers import make_controller
+from nlmpc_mj.controllers.nlmpc import _prepared
 from nlmpc_mj.loggers import NullLogger
 from nlmpc_mj.loop import simulate
 from nlmpc_mj.plants import make_plant
@@ -61,11 +63,16 @@ def bench(stem: str, solver: str, transcription: str, repeats: int) -> dict[str,
         else:
             os.environ["NLMPC_MJ_CACHE"] = user_cache
     make_controller(cfg, make_reference(cfg.reference, cfg.duration + 10.0))  # fill the user's cache
+    rebuilds = []
     for _ in range(repeats):
         reference = make_reference(cfg.reference, cfg.duration + 10.0)
+        _prepared.cache_clear()  # a warm disk cache, as in a new process
         start = time.perf_counter()
-        controller = make_controller(cfg, reference)
+        make_controller(cfg, reference)
         builds.append(time.perf_counter() - start)
+        start = time.perf_counter()
+        controller = make_controller(cfg, reference)  # the same config again in this process (a sweep)
+        rebuilds.append(time.perf_counter() - start)
         result = simulate(cfg, make_plant(cfg), controller, reference, NullLogger())
         times = [1e3 * r.solve_time for r in result.control.records]
         firsts.append(times[0])  # cold: no previous plan, the initial input held
@@ -81,6 +88,7 @@ def bench(stem: str, solver: str, transcription: str, repeats: int) -> dict[str,
         "solves": len(s),
         "build_cold_ms": 1e3 * cold,
         "build_warm_ms": 1e3 * float(np.median(builds)),
+        "rebuild_ms": 1e3 * float(np.median(rebuilds)),
         "median_ms": float(np.median(s)),
         "p95_ms": float(np.percentile(s, 95)),
         "p99_ms": float(np.percentile(s, 99)),
@@ -117,6 +125,7 @@ def main() -> None:
     columns = [
         ("cold ms", "build_cold_ms", ".1f"),
         ("warm ms", "build_warm_ms", ".1f"),
+        ("again ms", "rebuild_ms", ".1f"),
         ("median ms", "median_ms", ".3f"),
         ("p95 ms", "p95_ms", ".3f"),
         ("p99 ms", "p99_ms", ".3f"),

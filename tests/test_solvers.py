@@ -169,3 +169,17 @@ def test_an_evaluation_error_inside_casadi_is_a_failed_solve(paper_config, monke
     # The record holds the warm start: the initial input over the horizon, rolled out from the state.
     np.testing.assert_allclose(record.predicted_inputs, np.tile([0.1, 0.1], (controller.problem.horizon, 1)))
     assert record.iterations == 0 and np.isnan(record.cost)
+
+
+def test_controllers_with_one_config_share_the_prepared_problem_but_not_their_solvers(paper_config):
+    """A sweep's trials build the NLP and look up the compiled code once per process."""
+    cfg = paper_config("fig07_exponential", "duration=2.0")
+    reference = make_reference(cfg.reference, 20.0)
+    a, b = make_controller(cfg, reference), make_controller(cfg, reference)
+    assert a.problem is b.problem
+    assert a.solver is not b.solver and a._sample is not b._sample
+    other = make_controller(paper_config("fig07_exponential", "controller.weight_growth=1.5"), reference)
+    assert other.problem is not a.problem
+    first, second = run_experiment(cfg), run_experiment(cfg)
+    np.testing.assert_array_equal(first.poses, second.poses)
+    assert [r.iterations for r in first.control.records] == [r.iterations for r in second.control.records]

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import functools
+import os
 import time
 
+import casadi as ca
 import numpy as np
 
 from nlmpc_mj.config import ControllerConfig
 from nlmpc_mj.controllers.base import SolveRecord
-from nlmpc_mj.controllers.nlp import build_nlp, gauss_newton_hessian
+from nlmpc_mj.controllers.compiled import cache_dir, cflags, compiler
+from nlmpc_mj.controllers.nlp import NlpProblem, build_nlp, gauss_newton_hessian
 from nlmpc_mj.controllers.plan import PlanBuffer
 from nlmpc_mj.controllers.solvers import compile_nlp, nlp_solver, solve_function, succeeded
 from nlmpc_mj.references import Reference
@@ -27,12 +31,8 @@ class Nlmpc:
         self.cfg = cfg
         self.dt = float(cfg.dt)
         self.reference = reference
-        self.problem = build_nlp(cfg)
+        self.problem, nlp, hess = _prepared(cfg, _compile_environment() if cfg.jit else None)
         pb = self.problem
-        hess = gauss_newton_hessian(pb) if cfg.solver in ("sqp", "rti") else None
-        nlp = pb.nlp
-        if cfg.jit and cfg.solver != "ipopt":
-            nlp, hess = compile_nlp(nlp, hess)  # compiled once, shared with the retry solver
         self.solver = nlp_solver(
             nlp, cfg.solver, cfg.max_iter, hess, False, cfg.qp_solver, cfg.stationarity_tol, cfg.line_search_steps
         )
@@ -94,6 +94,29 @@ class Nlmpc:
             guess = pb.guess(state, self.plan.shifted().T)
             X, U = (np.asarray(v).T for v in pb.unpack(guess, z[: self._layout.n_params]))
             return False, {"return_status": f"error: {exc}".splitlines()[0]}, np.nan, X, U
+
+
+@functools.lru_cache(maxsize=32)
+def _prepared(cfg: ControllerConfig, environment: tuple | None) -> tuple[NlpProblem, dict, ca.Function | None]:
+    """The NLP, the NLP handed to the solver (compiled where ``cfg.jit``) and the Gauss-Newton Hessian.
+
+    Kept per process for the last 32 configs (and compile environments), so that a sweep's trials with
+    one controller build it once: generating the C code to look up the compile cache took 18 of the
+    32 ms of a warm fig. 7 build. What is kept is stateless (SX and compiled Functions, bounds); each
+    controller still makes its own solvers.
+    """
+    problem = build_nlp(cfg)
+    hess = gauss_newton_hessian(problem) if cfg.solver in ("sqp", "rti") else None
+    nlp = problem.nlp
+    if cfg.jit and cfg.solver != "ipopt":
+        nlp, hess = compile_nlp(nlp, hess)  # shared with the retry solver
+    return problem, nlp, hess
+
+
+def _compile_environment() -> tuple:
+    """What decides how (and whether) functions compile: a change gives a fresh entry in _prepared."""
+    command = compiler()
+    return (tuple(command) if command else None, tuple(cflags()), str(cache_dir()), os.environ.get("CC"))
 
 
 def _stats(solver) -> dict:
