@@ -7,7 +7,8 @@ times of all repeats are pooled (a solve is the one call into CasADi plus the st
 median / p95 / p99 / max are over the warm-started solves; the first solve of a run is cold (no
 previous plan: the initial input held), and is reported apart (median over runs) and in "p99 all".
 Printed: build time (controller construction) with a cold compile cache (an empty temporary one),
-a warm one (as in a new process) and again in the same process (as a sweep's next trial); median /
+a warm one (the in-process reuse cleared, but CasADi's plugins already loaded: a new process's first
+controller also pays for loading them), and again in the same process (as a sweep's next trial); median /
 p95 / p99 / max solve time, solver failures, the closed-loop real-time factor, the largest state
 difference against the IPOPT closed loop, and the integrated error (RTI's loss shows there).
 Last, the real-time factor of fig. 7 in MuJoCo with the recording on.
@@ -66,7 +67,7 @@ def bench(stem: str, solver: str, transcription: str, repeats: int) -> dict[str,
     rebuilds = []
     for _ in range(repeats):
         reference = make_reference(cfg.reference, cfg.duration + 10.0)
-        _prepared.cache_clear()  # a warm disk cache, as in a new process
+        _prepared.cache_clear()  # the disk cache warm, the in-process reuse cleared
         start = time.perf_counter()
         make_controller(cfg, reference)
         builds.append(time.perf_counter() - start)

@@ -33,3 +33,12 @@ def compile_cache(tmp_path_factory):
     os.environ["NLMPC_MJ_CACHE"] = str(tmp_path_factory.mktemp("compiled"))
     yield
     del os.environ["NLMPC_MJ_CACHE"]
+
+
+@pytest.fixture(autouse=True)
+def fresh_prepared_problems():
+    """Each test builds its controllers afresh: the per-process reuse must not hide a fallback."""
+    from nlmpc_mj.controllers.nlmpc import _prepared
+
+    _prepared.cache_clear()
+    yield

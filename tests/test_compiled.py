@@ -125,3 +125,33 @@ def test_a_function_compiled_with_its_jacobian_differentiates_like_the_interpret
         [-(8.0 * 2 * 0.3) / 1.09**2, 0.0, 3 * 4.0 / 1.09],
     ]
     np.testing.assert_allclose(jac(point).full(), expected, rtol=1e-12)
+
+
+def test_a_cached_library_needs_no_lock_and_a_failing_lock_only_costs_the_lock(function, cache, monkeypatch):
+    if compiled.compiler() is None:
+        pytest.skip("no C compiler")
+    compiled.compile_function(function)
+
+    def read_only(_library):
+        raise OSError(30, "Read-only file system")
+
+    monkeypatch.setattr(compiled, "_locked", read_only)
+    hit = compiled.compile_function(function)  # a read-only cache still serves what it holds
+    assert hit.compiled and hit.cache_hit
+    monkeypatch.undo()
+    monkeypatch.setenv("NLMPC_MJ_CACHE", str(cache))
+
+    def no_locks(*_args):
+        raise OSError(37, "No locks available")
+
+    monkeypatch.setattr(compiled.fcntl, "flock", no_locks)
+    y = ca.SX.sym("x", 3)
+    fresh = compiled.compile_function(ca.Function("probe", [y], [ca.vertcat(y[1], y[0] ** 2)]))
+    assert fresh.compiled and not fresh.cache_hit  # built without a lock
+
+
+@pytest.mark.parametrize("variable", ["CC", "CFLAGS"])
+def test_an_unparsable_cc_or_cflags_falls_back_with_a_reason(function, cache, monkeypatch, variable):
+    monkeypatch.setenv(variable, "gcc 'unclosed")
+    result = compiled.compile_function(function)
+    assert not result.compiled and result.reason.startswith("cannot parse $CC or $CFLAGS")

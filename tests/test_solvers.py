@@ -183,3 +183,16 @@ def test_controllers_with_one_config_share_the_prepared_problem_but_not_their_so
     first, second = run_experiment(cfg), run_experiment(cfg)
     np.testing.assert_array_equal(first.poses, second.poses)
     assert [r.iterations for r in first.control.records] == [r.iterations for r in second.control.records]
+
+
+def test_ipopt_ignores_an_unusable_compiler_and_a_hand_built_config_need_not_be_hashable(paper_config, monkeypatch):
+    import dataclasses
+
+    monkeypatch.setenv("CC", "gcc 'unclosed")
+    cfg = paper_config("fig07_exponential", 'controller.solver="ipopt"', "duration=1.0")
+    assert run_experiment(cfg).metrics["solver_failures"] == 0
+    monkeypatch.delenv("CC")
+    base = paper_config("fig07_exponential", "duration=1.0")
+    identity = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]  # lists: not hashable
+    by_hand = dataclasses.replace(base, controller=dataclasses.replace(base.controller, Q=identity))
+    np.testing.assert_array_equal(run_experiment(by_hand).poses, run_experiment(base).poses)

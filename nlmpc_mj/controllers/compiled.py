@@ -1,12 +1,13 @@
 """CasADi Functions compiled to C with the system's compiler, cached on disk between runs.
 
 A Function's generated C source, the compiler (command, flags, version), the machine and CasADi's
-version make the cache key. The shared library is stored under that key in the cache directory
-(``$NLMPC_MJ_CACHE``, else ``$XDG_CACHE_HOME/nlmpc-mj/compiled``, else ``~/.cache/nlmpc-mj/compiled``)
-with the SHA-256 of its bytes beside it, and loaded with ``casadi.external``. A library whose bytes do
-not match (truncated, overwritten) or that does not load is rebuilt once. Without a compiler, or when
-compiling fails, the interpreted Function is used and the reason is recorded in :data:`fallbacks` (and
-printed once per reason).
+version make the cache key (``-march=native`` in ``$CFLAGS`` would tie a shared cache to one CPU).
+The shared library is stored under that key in the cache directory (``$NLMPC_MJ_CACHE``, else
+``$XDG_CACHE_HOME/nlmpc-mj/compiled``, else ``~/.cache/nlmpc-mj/compiled``) with the SHA-256 of its
+bytes beside it, and loaded with ``casadi.external``. A library whose bytes do not match (truncated,
+overwritten) or that does not load is rebuilt. Without a compiler, or when compiling fails, the
+interpreted Function is used and the reason is recorded in :data:`fallbacks` (and printed once per
+reason).
 """
 
 from __future__ import annotations
@@ -66,7 +67,11 @@ def cache_dir() -> Path:
 
 
 def compiler() -> list[str] | None:
-    """The C compiler command: ``$CC`` if set (it may hold arguments), else cc or gcc on PATH."""
+    """The C compiler command: ``$CC`` if set (it may hold arguments), else cc or gcc on PATH.
+
+    Raises:
+        ValueError: ``$CC`` does not parse as a shell command (an unclosed quote).
+    """
     if os.environ.get("CC"):
         command = shlex.split(os.environ["CC"])
         return command if command and shutil.which(command[0]) else None
@@ -77,14 +82,34 @@ def compiler() -> list[str] | None:
 
 
 def cflags() -> list[str]:
-    """Optimisation flags: ``$CFLAGS`` if set, else -O2."""
+    """Optimisation flags: ``$CFLAGS`` if set, else -O2 (ValueError if it does not parse)."""
     return shlex.split(os.environ.get("CFLAGS", DEFAULT_CFLAGS))
+
+
+def environment() -> tuple:
+    """What decides whether and how Functions compile here: the compiler's path, version and flags,
+    and the cache directory (for callers that keep compiled Functions per process)."""
+    try:
+        command = compiler()
+        flags = tuple(cflags())
+    except ValueError as exc:
+        return ("unparsable", str(exc), os.environ.get("CC"), os.environ.get("CFLAGS"))
+    if command is None:
+        return (None, os.environ.get("CC"))
+    return (shutil.which(command[0]), *command[1:], _compiler_version(tuple(command)), flags, str(cache_dir()))
 
 
 @functools.cache
 def _compiler_version(command: tuple[str, ...]) -> str:
     try:
-        run = subprocess.run([*command, "--version"], capture_output=True, text=True, timeout=30)
+        run = subprocess.run(
+            [*command, "--version"],
+            stdin=subprocess.DEVNULL,
+            capture_output=True,
+            text=True,
+            errors="replace",
+            timeout=10,
+        )
         return run.stdout.strip().splitlines()[0] if run.stdout.strip() else ""
     except (OSError, subprocess.SubprocessError):
         return ""
@@ -98,7 +123,10 @@ def compile_function(function: ca.Function, with_jacobian: bool = False) -> Comp
         with_jacobian: Also compile its Jacobian (``jac_<name>``), which CasADi then uses for the
             derivatives of the loaded Function (without it, they would need finite differences).
     """
-    command = compiler()
+    try:
+        command, flags = compiler(), cflags()
+    except ValueError as exc:
+        return _fallback(function, f"cannot parse $CC or $CFLAGS: {exc}")
     if command is None:
         reason = f"$CC ({os.environ['CC']}) not found on PATH" if os.environ.get("CC") else "no C compiler on PATH"
         return _fallback(function, reason)
@@ -107,24 +135,30 @@ def compile_function(function: ca.Function, with_jacobian: bool = False) -> Comp
     if with_jacobian:
         generator.add(function.jacobian())
     source = generator.dump()
-    build = [*command, *cflags(), *FLAGS]
+    build = [*command, *flags, *FLAGS]
     parts = [source, *build, _compiler_version(tuple(command)), ca.__version__, sys.platform, platform.machine()]
     key = hashlib.sha256("\0".join(parts).encode()).hexdigest()
     library = cache_dir() / f"{function.name()}_{key[:20]}.so"
+    if _intact(library):  # a hit needs no lock: libraries are only ever replaced whole
+        try:
+            return Compiled(ca.external(function.name(), str(library)), compiled=True, cache_hit=True)
+        except RuntimeError:
+            pass  # intact but unloadable (built elsewhere?): rebuild it below
     try:
         with _locked(library):
-            hit = _intact(library)
-            for _ in range(2):  # the cached (or fresh) library, then one rebuild if it does not load
-                if not hit:
-                    reason = _build(source, build, library, function.name())
-                    if reason is not None:
-                        return _fallback(function, reason)
+            hit = _intact(library)  # another process may have built it while this one waited
+            if hit:
                 try:
-                    return Compiled(ca.external(function.name(), str(library)), compiled=True, cache_hit=hit)
-                except RuntimeError as exc:  # intact but unloadable (built elsewhere?): rebuild once
-                    reason = f"cannot load {library.name}: {_last_line(str(exc))}"
+                    return Compiled(ca.external(function.name(), str(library)), compiled=True, cache_hit=True)
+                except RuntimeError:
                     hit = False
-            return _fallback(function, reason)
+            reason = _build(source, build, library, function.name())
+            if reason is not None:
+                return _fallback(function, reason)
+            try:
+                return Compiled(ca.external(function.name(), str(library)), compiled=True, cache_hit=False)
+            except RuntimeError as exc:
+                return _fallback(function, f"cannot load {library.name}: {_load_error(str(exc))}")
     except OSError as exc:
         return _fallback(function, f"cannot write the compile cache {library.parent}: {exc.strerror}")
 
@@ -146,7 +180,12 @@ def _build(source: str, build: list[str], library: Path, name: str) -> str | Non
         src.write_text(source)
         try:
             run = subprocess.run(
-                [*build, str(src), "-o", str(out), "-lm"], capture_output=True, text=True, timeout=COMPILE_TIMEOUT
+                [*build, str(src), "-o", str(out), "-lm"],
+                stdin=subprocess.DEVNULL,
+                capture_output=True,
+                text=True,
+                errors="replace",
+                timeout=COMPILE_TIMEOUT,
             )
         except subprocess.TimeoutExpired:
             return f"{build[0]} took longer than {COMPILE_TIMEOUT:.0f} s"
@@ -164,17 +203,36 @@ def _build(source: str, build: list[str], library: Path, name: str) -> str | Non
 
 @contextmanager
 def _locked(library: Path):
-    """Hold an exclusive lock on ``library``'s key while checking, building and loading it."""
+    """Hold an exclusive lock on ``library``'s key while checking, building and loading it.
+
+    Where locks are not available (some network file systems) or the lock file cannot be opened, it
+    goes on without one: concurrent builds of one key then repeat work but stay correct, since each
+    writes to its own temporary folder and replaces the library whole.
+    """
     library.parent.mkdir(parents=True, exist_ok=True)
-    if fcntl is None:  # pragma: no cover
-        yield
-        return
-    with open(library.with_suffix(".lock"), "a") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
+    handle = None
+    if fcntl is not None:
         try:
-            yield
-        finally:
+            handle = open(library.with_suffix(".lock"), "a")  # noqa: SIM115 - closed in finally
+            fcntl.flock(handle, fcntl.LOCK_EX)
+        except OSError:
+            if handle is not None:
+                handle.close()
+            handle = None
+    try:
+        yield
+    finally:
+        if handle is not None:
             fcntl.flock(handle, fcntl.LOCK_UN)
+            handle.close()
+
+
+def _load_error(message: str) -> str:
+    """The loader's own error from CasADi's message (its last line is a retry with another path)."""
+    for line in message.splitlines():
+        if "Error code:" in line:
+            return line.split("Error code:", 1)[1].strip()[:160]
+    return _last_line(message)
 
 
 def _last_line(text: str) -> str:

@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import functools
-import os
 import time
 
 import casadi as ca
 import numpy as np
 
 from nlmpc_mj.config import ControllerConfig
+from nlmpc_mj.controllers import compiled
 from nlmpc_mj.controllers.base import SolveRecord
-from nlmpc_mj.controllers.compiled import cache_dir, cflags, compiler
 from nlmpc_mj.controllers.nlp import NlpProblem, build_nlp, gauss_newton_hessian
 from nlmpc_mj.controllers.plan import PlanBuffer
 from nlmpc_mj.controllers.solvers import compile_nlp, nlp_solver, solve_function, succeeded
@@ -31,7 +30,7 @@ class Nlmpc:
         self.cfg = cfg
         self.dt = float(cfg.dt)
         self.reference = reference
-        self.problem, nlp, hess = _prepared(cfg, _compile_environment() if cfg.jit else None)
+        self.problem, nlp, hess = _prepare(cfg)
         pb = self.problem
         self.solver = nlp_solver(
             nlp, cfg.solver, cfg.max_iter, hess, False, cfg.qp_solver, cfg.stationarity_tol, cfg.line_search_steps
@@ -96,27 +95,31 @@ class Nlmpc:
             return False, {"return_status": f"error: {exc}".splitlines()[0]}, np.nan, X, U
 
 
-@functools.lru_cache(maxsize=32)
-def _prepared(cfg: ControllerConfig, environment: tuple | None) -> tuple[NlpProblem, dict, ca.Function | None]:
+def _prepare(cfg: ControllerConfig) -> tuple[NlpProblem, dict, ca.Function | None]:
     """The NLP, the NLP handed to the solver (compiled where ``cfg.jit``) and the Gauss-Newton Hessian.
 
-    Kept per process for the last 32 configs (and compile environments), so that a sweep's trials with
-    one controller build it once: generating the C code to look up the compile cache took 18 of the
-    32 ms of a warm fig. 7 build. What is kept is stateless (SX and compiled Functions, bounds); each
-    controller still makes its own solvers.
+    Kept per process for the last 32 configs and compile environments (:func:`_prepared`), so that a
+    sweep's trials with one controller build it once: generating the C code to look up the compile
+    cache took 18 of the 32 ms of a warm fig. 7 build. A config that cannot be hashed (built by hand
+    with lists or arrays) is prepared afresh.
     """
+    compiles = cfg.jit and cfg.solver != "ipopt"
+    try:
+        return _prepared(cfg, compiled.environment() if compiles else None)
+    except TypeError:  # unhashable field values
+        return _prepared.__wrapped__(cfg, None)
+
+
+@functools.lru_cache(maxsize=32)
+def _prepared(cfg: ControllerConfig, environment: tuple | None) -> tuple[NlpProblem, dict, ca.Function | None]:
+    """:func:`_prepare`, cached. What is kept is stateless (SX and compiled Functions, bounds); each
+    controller still makes its own solvers. ``environment`` only keys the cache."""
     problem = build_nlp(cfg)
     hess = gauss_newton_hessian(problem) if cfg.solver in ("sqp", "rti") else None
     nlp = problem.nlp
     if cfg.jit and cfg.solver != "ipopt":
         nlp, hess = compile_nlp(nlp, hess)  # shared with the retry solver
     return problem, nlp, hess
-
-
-def _compile_environment() -> tuple:
-    """What decides how (and whether) functions compile: a change gives a fresh entry in _prepared."""
-    command = compiler()
-    return (tuple(command) if command else None, tuple(cflags()), str(cache_dir()), os.environ.get("CC"))
 
 
 def _stats(solver) -> dict:
