@@ -11,7 +11,7 @@ import numpy as np
 from nlmpc_mj.config import ControllerConfig
 from nlmpc_mj.controllers import compiled
 from nlmpc_mj.controllers.base import SolveRecord
-from nlmpc_mj.controllers.nlp import NlpProblem, build_nlp, gauss_newton_hessian
+from nlmpc_mj.controllers.nlp import NlpProblem, build_nlp, gauss_newton_hessian, parameter_vector
 from nlmpc_mj.controllers.plan import PlanBuffer
 from nlmpc_mj.controllers.solvers import compile_nlp, nlp_solver, solve_function, succeeded
 from nlmpc_mj.references import Reference
@@ -57,7 +57,7 @@ class Nlmpc:
         """Solve at time ``t`` [s] from the measured ``state``; return the input to hold and the record."""
         pb = self.problem
         refs = self.reference.state(t + self._steps)
-        z = np.concatenate([state, self.u_prev, np.asarray(refs).ravel(), self.plan.shifted().ravel()])
+        z = np.concatenate([parameter_vector(state, self.u_prev, refs), self.plan.shifted().ravel()])
         start = time.perf_counter()
         ok, stats, cost, X, U = self._solve(self._sample, z, state)
         if not ok and self._retry is not None:
@@ -103,9 +103,8 @@ def _prepare(cfg: ControllerConfig) -> tuple[NlpProblem, dict, ca.Function | Non
     cache took 18 of the 32 ms of a warm fig. 7 build. A config that cannot be hashed (built by hand
     with lists or arrays) is prepared afresh.
     """
-    compiles = cfg.jit and cfg.solver != "ipopt"
     try:
-        return _prepared(cfg, compiled.environment() if compiles else None)
+        return _prepared(cfg, compiled.environment() if _compiles(cfg) else None)
     except TypeError:  # unhashable field values
         return _prepared.__wrapped__(cfg, None)
 
@@ -117,9 +116,14 @@ def _prepared(cfg: ControllerConfig, environment: tuple | None) -> tuple[NlpProb
     problem = build_nlp(cfg)
     hess = gauss_newton_hessian(problem) if cfg.solver in ("sqp", "rti") else None
     nlp = problem.nlp
-    if cfg.jit and cfg.solver != "ipopt":
+    if _compiles(cfg):
         nlp, hess = compile_nlp(nlp, hess)  # shared with the retry solver
     return problem, nlp, hess
+
+
+def _compiles(cfg: ControllerConfig) -> bool:
+    """Whether the controller runs compiled functions (jit; ipopt, the reference, never does)."""
+    return cfg.jit and cfg.solver != "ipopt"
 
 
 def _stats(solver) -> dict:

@@ -138,15 +138,6 @@ def succeeded(stats: dict, violation: float = 0.0, rti: bool = False) -> bool:
     return bool(stats.get("success")) or status in ACCEPTABLE
 
 
-def violation(x, g, lbx, ubx, lbg, ubg) -> float:
-    """The largest violation of lbx <= x <= ubx and lbg <= g <= ubg."""
-    x, g = np.asarray(x).ravel(), np.asarray(g).ravel()
-    parts = [np.zeros(1), lbx - x, x - ubx]
-    if g.size:
-        parts += [lbg - g, g - ubg]
-    return float(np.max(np.concatenate(parts)))
-
-
 @dataclass(frozen=True)
 class SolveLayout:
     """Where things sit in the input and output vectors of :func:`solve_function`.
