@@ -139,19 +139,14 @@ def compile_function(function: ca.Function, with_jacobian: bool = False) -> Comp
     parts = [source, *build, _compiler_version(tuple(command)), ca.__version__, sys.platform, platform.machine()]
     key = hashlib.sha256("\0".join(parts).encode()).hexdigest()
     library = cache_dir() / f"{function.name()}_{key[:20]}.so"
-    if _intact(library):  # a hit needs no lock: libraries are only ever replaced whole
-        try:
-            return Compiled(ca.external(function.name(), str(library)), compiled=True, cache_hit=True)
-        except RuntimeError:
-            pass  # intact but unloadable (built elsewhere?): rebuild it below
+    if _intact(library) and (cached := _load(function, library)) is not None:
+        return Compiled(cached, compiled=True, cache_hit=True)  # a hit needs no lock: files are replaced whole
     try:
         with _locked(library):
-            hit = _intact(library)  # another process may have built it while this one waited
-            if hit:
-                try:
-                    return Compiled(ca.external(function.name(), str(library)), compiled=True, cache_hit=True)
-                except RuntimeError:
-                    hit = False
+            # Another process may have built it while this one waited; an intact library that does
+            # not load (built elsewhere?) is rebuilt.
+            if _intact(library) and (cached := _load(function, library)) is not None:
+                return Compiled(cached, compiled=True, cache_hit=True)
             reason = _build(source, build, library, function.name())
             if reason is not None:
                 return _fallback(function, reason)
@@ -161,6 +156,14 @@ def compile_function(function: ca.Function, with_jacobian: bool = False) -> Comp
                 return _fallback(function, f"cannot load {library.name}: {_load_error(str(exc))}")
     except OSError as exc:
         return _fallback(function, f"cannot write the compile cache {library.parent}: {exc.strerror}")
+
+
+def _load(function: ca.Function, library: Path) -> ca.Function | None:
+    """The library's Function, or None if it does not load."""
+    try:
+        return ca.external(function.name(), str(library))
+    except RuntimeError:
+        return None
 
 
 def _intact(library: Path) -> bool:
