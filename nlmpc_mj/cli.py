@@ -169,7 +169,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _margin(args: argparse.Namespace) -> int:
-    from nlmpc_mj.margin import margins_figure, margins_markdown, run_margins
+    from nlmpc_mj.margin import margins_figure, margins_json, margins_markdown, run_margins
     from nlmpc_mj.outputs import prepare_output_dir, write_atomic
     from nlmpc_mj.sweep import executor
     from nlmpc_mj.sweep_config import load_sweep
@@ -184,7 +184,9 @@ def _margin(args: argparse.Namespace) -> int:
         margins = run_margins(sweep, pool)
     write_atomic(out / "margins.md", margins_markdown(sweep, margins, f"nlmpc-mj margin {args.sweep}").encode())
     write_atomic(out / "margins.png", margins_figure(sweep, margins))
-    print(f"{sweep.name}: {len(margins)} searches; wrote {out}/margins.md")
+    write_atomic(out / "margins.json", margins_json(margins))
+    trials = sum(m.trials for m in margins)
+    print(f"{sweep.name}: {len(margins)} searches, {trials} trials; wrote {out}/margins.md and margins.json")
     return 0
 
 

@@ -1,18 +1,46 @@
 """Robustness margins: the largest deviation from nominal, each way, that still passes, by bisection.
 
-Each (controller, key, direction) search is one task for the executor; inside it the trials run in
-sequence. The search assumes the pass region around nominal is an interval. It checks the nominal
-value and the range end first: a search that passes at the end is reported as "> range".
+A value *passes* when at least ``margin.pass_rate`` of its replicates pass the sweep's criterion. The
+replicates of one value share nothing but the value: each has its own seed and initial-condition
+perturbation, the same for every value and controller (common random numbers, so the bisection
+compares like with like). Every (controller, key, direction) search is advanced by this process; the
+replicates of each value it asks for run as separate tasks on the executor, so all searches and
+replicates share the workers. The search assumes the passing region around nominal is an interval. It
+checks the nominal value and the range end first: a search that passes at the end is "> range".
 """
 
 from __future__ import annotations
 
 import io
-from dataclasses import dataclass
+import json
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from nlmpc_mj.stats import wilson_interval
 from nlmpc_mj.sweep import run_trial
-from nlmpc_mj.sweep_config import Sweep, Trial, _literal, linked
+from nlmpc_mj.sweep_config import MarginSpec, Sweep, Trial, linked, margin_replicates, toml_literal
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """The replicates of one value.
+
+    Attributes:
+        value: The key's value.
+        passed: Replicates that passed.
+        trials: Replicates run.
+        first_failure: The reason of the first failing replicate ("" if none failed).
+    """
+
+    value: float
+    passed: int
+    trials: int
+    first_failure: str = ""
+
+    def passes(self, rate: float) -> bool:
+        """At least ``rate`` of the replicates passed."""
+        return self.trials > 0 and self.passed >= rate * self.trials - 1e-9
 
 
 @dataclass(frozen=True)
@@ -24,7 +52,11 @@ class Margin:
         margin: Largest passing deviation from nominal found (lower bound, within resolution).
         beyond_range: The range end itself passed.
         fails_at_nominal: Nominal did not pass (margin 0).
-        evaluations: Trials run.
+        evaluations: Values evaluated.
+        pass_rate: The fraction of replicates a value needed.
+        good: The passing value the margin is read from (the bracket's inner end).
+        bad: The failing value closest to it (the bracket's outer end; None if the range end passed).
+        history: Every evaluation, in the order run.
     """
 
     controller: str
@@ -34,90 +66,164 @@ class Margin:
     beyond_range: bool
     fails_at_nominal: bool
     evaluations: int
-    first_failure: str = ""
+    pass_rate: float = 0.9
+    good: Evaluation | None = None
+    bad: Evaluation | None = None
+    history: list[Evaluation] = field(default_factory=list)
+
+    @property
+    def trials(self) -> int:
+        """Trials run by the search."""
+        return sum(e.trials for e in self.history)
+
+    @property
+    def first_failure(self) -> str:
+        return self.bad.first_failure if self.bad is not None else ""
 
 
-def search(
-    base: str,
-    common: list[str],
-    key: str,
-    nominal: float,
-    end: float,
-    resolution: float,
-    bound: float,
-    seed: int,
-    controller: str,
-    direction: str,
-) -> dict[str, Any]:
-    """Bisect between nominal (passing) and ``end``; returns a Margin as a dict (plain data)."""
-    evaluations = 0
+class Search:
+    """Bisection between nominal (which must pass) and a range end, one evaluation at a time.
 
-    def passes(value: float) -> tuple[bool, str]:
-        nonlocal evaluations
-        evaluations += 1
-        trial = {"index": evaluations, "controller": controller, "level": "margin", "seed": seed, "params": {}}
-        settings = [f"{k}={_literal(float(value))}" for k in linked(key)]
-        row = run_trial(base, [*common, *settings, f"seed={seed}"], trial, bound, None)
-        reason = row.get("failure_reason") or row.get("error") or f"final error {row.get('final_position_error')}"
-        return bool(row.get("passed")), str(reason)
+    Call :meth:`next_value` for the value to evaluate next (None when done) and :meth:`record` with its
+    evaluation.
+    """
 
-    ok, reason = passes(nominal)
-    if not ok:
-        return _asdict(Margin(controller, key, direction, 0.0, False, True, evaluations, reason))
-    ok, reason = passes(end)
-    if ok:
-        return _asdict(Margin(controller, key, direction, abs(end - nominal), True, False, evaluations))
-    good, bad, first = nominal, end, reason
-    while abs(bad - good) > resolution:
-        mid = 0.5 * (good + bad)
-        ok, reason = passes(mid)
+    def __init__(self, controller: str, key: str, direction: str, spec: MarginSpec, pass_rate: float) -> None:
+        self.controller, self.key, self.direction = controller, key, direction
+        self.nominal, self.end = spec.nominal, spec.low if direction == "-" else spec.high
+        self.resolution, self.pass_rate = spec.resolution, pass_rate
+        self.history: list[Evaluation] = []
+        self.good: Evaluation | None = None
+        self.bad: Evaluation | None = None
+        self.result: Margin | None = None
+
+    def next_value(self) -> float | None:
+        if self.result is not None:
+            return None
+        if not self.history:
+            return self.nominal
+        if len(self.history) == 1:
+            return self.end
+        assert self.good is not None and self.bad is not None
+        return 0.5 * (self.good.value + self.bad.value)
+
+    def record(self, evaluation: Evaluation) -> None:
+        self.history.append(evaluation)
+        ok = evaluation.passes(self.pass_rate)
+        if len(self.history) == 1:  # nominal
+            if not ok:
+                self._finish(0.0, False, True, None, evaluation)
+            else:
+                self.good = evaluation
+            return
         if ok:
-            good = mid
+            self.good = evaluation
         else:
-            bad, first = mid, reason
-    return _asdict(Margin(controller, key, direction, abs(good - nominal), False, False, evaluations, first))
+            self.bad = evaluation
+        if len(self.history) == 2 and ok:  # the range end passes
+            self._finish(abs(self.end - self.nominal), True, False, evaluation, None)
+            return
+        assert self.good is not None and self.bad is not None
+        if abs(self.bad.value - self.good.value) <= self.resolution:
+            self._finish(abs(self.good.value - self.nominal), False, False, self.good, self.bad)
+
+    def _finish(self, margin: float, beyond: bool, at_nominal: bool, good, bad) -> None:
+        self.result = Margin(
+            self.controller,
+            self.key,
+            self.direction,
+            margin,
+            beyond,
+            at_nominal,
+            len(self.history),
+            self.pass_rate,
+            good,
+            bad,
+            list(self.history),
+        )
 
 
-def _asdict(m: Margin) -> dict[str, Any]:
-    return dict(m.__dict__)
-
-
-def run_margins(sweep: Sweep, pool) -> list[Margin]:
-    """Every (controller, margin key, direction) search, in parallel on ``pool``."""
-    futures = []
+def run_margins(sweep: Sweep, pool: Executor) -> list[Margin]:
+    """Every (controller, margin key, direction) search, their replicates in parallel on ``pool``."""
+    searches: list[Search] = []
+    commons: dict[str, list[str]] = {}
     for controller in sweep.controllers:
-        # the [set] and controller overrides; each search sets the key and the seed itself
-        common = [o for o in Trial(0, controller, "", {}, sweep.seed).overrides(sweep) if not o.startswith("seed=")]
+        # the [set] and controller overrides; each trial sets the key, the perturbation and the seed
+        trial = Trial(0, controller, "", {}, sweep.seed)
+        commons[controller] = [o for o in trial.overrides(sweep) if not o.startswith("seed=")]
         for key, spec in sweep.margin.items():
             for direction, end in (("-", spec.low), ("+", spec.high)):
-                if end == spec.nominal:
-                    continue
-                futures.append(
-                    pool.submit(
-                        search,
-                        str(sweep.base),
-                        common,
-                        key,
-                        spec.nominal,
-                        end,
-                        spec.resolution,
-                        sweep.criterion.final_position_error,
-                        sweep.seed,
-                        controller,
-                        direction,
-                    )
-                )
-    return [Margin(**f.result()) for f in futures]
+                if end != spec.nominal:
+                    searches.append(Search(controller, key, direction, spec, sweep.margin_pass_rate))
+    replicates = margin_replicates(sweep)
+    pending: dict[Future, tuple[Search, float]] = {}
+    rows: dict[int, list[dict[str, Any]]] = {}
+    counter = 0
+
+    def submit(search: Search) -> None:
+        nonlocal counter
+        value = search.next_value()
+        if value is None:
+            return
+        rows[id(search)] = []
+        settings = [f"{k}={toml_literal(float(value))}" for k in linked(search.key)]
+        for r, (seed, perturbation) in enumerate(replicates):
+            counter += 1
+            trial = {
+                "index": counter,
+                "controller": search.controller,
+                "level": "margin",
+                "replicate": r,
+                "seed": seed,
+                "params": {},
+            }
+            extra = [f"{k}={toml_literal(v)}" for k, v in perturbation.items()]
+            overrides = [*commons[search.controller], *settings, *extra, f"seed={seed}"]
+            future = pool.submit(
+                run_trial, str(sweep.base), overrides, trial, sweep.criterion.final_position_error, None
+            )
+            pending[future] = (search, value)
+
+    for search in searches:
+        submit(search)
+    while pending:
+        done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
+        for future in done:
+            search, value = pending.pop(future)
+            try:
+                row = future.result()
+            except Exception as exc:  # the worker itself died: a failed replicate
+                row = {"passed": False, "error": f"worker failed: {type(exc).__name__}: {exc}"}
+            batch = rows[id(search)]
+            batch.append(row)
+            if len(batch) == len(replicates):
+                search.record(_evaluation(value, batch))
+                submit(search)
+    return [s.result for s in searches if s.result is not None]
+
+
+def _evaluation(value: float, batch: list[dict[str, Any]]) -> Evaluation:
+    failures = [r for r in batch if not r.get("passed")]
+    reason = ""
+    if failures:
+        r = failures[0]
+        reason = str(r.get("failure_reason") or r.get("error") or f"final error {r.get('final_position_error')}")
+    return Evaluation(float(value), len(batch) - len(failures), len(batch), reason)
 
 
 def margins_markdown(sweep: Sweep, margins: list[Margin], command: str) -> str:
-    """margins.md: one row per controller and key, the margin each way."""
+    """margins.md: one row per controller and key, the margin each way with its bracket."""
     lines = [
         f"# Robustness margins: {sweep.name}",
         "",
-        f"Produced by `{command}`. For each key, the largest deviation from nominal that still passes (completes with "
-        f"final position error <= {sweep.criterion.final_position_error} m), searched by bisection to the stated "
-        "resolution, one seed. '> range' means the end of the search range still passes.",
+        f"Produced by `{command}`. For each key, the largest deviation from nominal that still passes, searched by "
+        "bisection to the stated resolution. A value passes when at least "
+        f"{sweep.margin_pass_rate:.0%} of its {sweep.replicates} replicates pass (complete with final position "
+        f"error <= {sweep.criterion.final_position_error} m); each replicate has its own seed and initial-condition "
+        "perturbation, the same for every value and controller. Each cell gives the margin, then the bracket: the "
+        "passing value it is read from and the nearest failing value, each with its replicates passed, and the "
+        "Wilson 95% interval of the pass rate at the failing value. '> range' means the end of the search range "
+        "still passes.",
         "",
         "| key | nominal | resolution | controller | below nominal | above nominal |",
         "|---|---|---|---|---|---|",
@@ -131,22 +237,37 @@ def margins_markdown(sweep: Sweep, margins: list[Margin], command: str) -> str:
             lines.append(
                 f"| {key} | {spec.nominal:g} | {spec.resolution:g} | {controller} | {cells['-']} | {cells['+']} |"
             )
+    trials = sum(m.trials for m in margins)
+    lines += ["", f"{len(margins)} searches, {trials} trials."]
     return "\n".join(lines) + "\n"
 
 
-def _cell(m: Margin, spec) -> str:
+def _cell(m: Margin, spec: MarginSpec) -> str:
     if m.fails_at_nominal:
-        return "fails at nominal"
+        e = m.history[0]
+        return f"fails at nominal ({e.passed}/{e.trials})"
     sign = -1 if m.direction == "-" else 1
     value = spec.nominal + sign * m.margin
-    if m.beyond_range:
-        return f"> range ({value:g})"
-    return f"{m.margin:.3g} (to {value:.4g})"
+    good = m.good
+    if m.beyond_range and good is not None:
+        return f"> range ({value:g}: {good.passed}/{good.trials})"
+    assert good is not None and m.bad is not None
+    lo, hi = wilson_interval(m.bad.passed, m.bad.trials)
+    return (
+        f"{m.margin:.3g}: passes {good.passed}/{good.trials} at {good.value:.4g}, "
+        f"{m.bad.passed}/{m.bad.trials} at {m.bad.value:.4g} [{lo:.2f}, {hi:.2f}]"
+    )
+
+
+def margins_json(margins: list[Margin]) -> bytes:
+    """Every search with its evaluations, as JSON (plain data)."""
+    data = [{**asdict(m), "trials": m.trials} for m in margins]
+    return (json.dumps(data, indent=1) + "\n").encode()
 
 
 def margins_figure(sweep: Sweep, margins: list[Margin]) -> bytes:
     """A bar chart: per key, each controller's margin below (left) and above (right) nominal, as a
-    fraction of the search range on that side."""
+    fraction of the search range on that side; the whisker reaches the failing end of the bracket."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -159,19 +280,26 @@ def margins_figure(sweep: Sweep, margins: list[Margin]) -> bytes:
     height = 0.8 / max(len(controllers), 1)
     for j, controller in enumerate(controllers):
         for d, sign in (("-", -1), ("+", 1)):
-            values, ys = [], []
+            values, ys, outer = [], [], []
             for i, key in enumerate(keys):
                 spec = sweep.margin[key]
                 side = abs((spec.low if d == "-" else spec.high) - spec.nominal)
                 found = [m for m in margins if m.controller == controller and m.key == key and m.direction == d]
                 if found and side > 0:
-                    values.append(sign * found[0].margin / side)
+                    m = found[0]
+                    values.append(sign * m.margin / side)
                     ys.append(i + j * height)
-            ax.barh(ys, values, height=height, color=f"C{j}", label=controller if d == "+" else None)
+                    far = abs(m.bad.value - spec.nominal) if m.bad is not None else m.margin
+                    outer.append(sign * far / side - values[-1])
+            errors = np.array([np.minimum(outer, 0) * -1, np.maximum(outer, 0)]) if outer else None
+            ax.barh(ys, values, height=height, color=f"C{j}", xerr=errors, label=controller if d == "+" else None)
     ax.axvline(0, color="k", lw=0.8)
     ax.set_yticks(np.arange(len(keys)) + 0.4 - height / 2, [k.rsplit(".", 1)[-1] for k in keys])
     ax.set_xlim(-1.05, 1.05)
-    ax.set_xlabel("margin as a fraction of the search range (left: below nominal, right: above; 1 = > range)")
+    ax.set_xlabel(
+        f"margin as a fraction of the search range (left: below nominal, right: above; 1 = > range); "
+        f"a value passes at >= {sweep.margin_pass_rate:.0%} of {sweep.replicates} replicates"
+    )
     ax.legend(fontsize=8)
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=100)

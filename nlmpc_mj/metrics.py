@@ -21,6 +21,15 @@ def integrated_error(times: np.ndarray, poses: np.ndarray, refs: np.ndarray) -> 
     return float(np.trapezoid(sq, times) / (times[-1] - times[0]))
 
 
+def integrated_position_error(times: np.ndarray, poses: np.ndarray, refs: np.ndarray) -> float:
+    """(1/T) * integral of |p - p_r|^2 dt over the position only, in [m^2].
+
+    The paper's measure also counts the continuous heading: an extra turn adds (2 pi)^2 for as long as it
+    lasts, although the robot may be on its path. This one does not.
+    """
+    return integrated_error(times, poses[:, :2], refs[:, :2])
+
+
 def settling_time(times: np.ndarray, poses: np.ndarray, refs: np.ndarray) -> float | None:
     """The first time after which position error <= 0.01 m and heading error <= 0.02 rad hold to the end."""
     pos = np.hypot(*(poses[:, :2] - refs[:, :2]).T)
@@ -66,6 +75,7 @@ def compute_metrics(
     simulated = float(times[-1] - times[0])
     return {
         "integrated_error": integrated_error(times, poses, refs),
+        "integrated_position_error": integrated_position_error(times, poses, refs),
         "final_state": final.tolist(),
         "final_position_error": float(np.hypot(*(final[:2] - final_ref[:2]))),
         "final_heading_error": float(abs(final[2] - final_ref[2])),

@@ -25,6 +25,7 @@ METRIC_COLUMNS = [
     "failure_reason",
     "error",
     "integrated_error",
+    "integrated_position_error",
     "final_position_error",
     "final_heading_error",
     "settling_time",
@@ -50,7 +51,8 @@ SINGLE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MK
 def columns(sweep: Sweep) -> list[str]:
     """results.csv's header: trial identity, the swept keys, the metrics."""
     keys = list(dict.fromkeys(real for k in [*sweep.grid, *sweep.montecarlo] for real in linked(k)))
-    return ["index", "controller", "level", "seed", *keys, *METRIC_COLUMNS]
+    perturbed = [] if sweep.replicate is None else ["initial_state", "initial_input"]
+    return ["index", "controller", "level", "replicate", "seed", *keys, *perturbed, *METRIC_COLUMNS]
 
 
 def run_trial(base: str, overrides: list[str], trial: dict[str, Any], bound: float, rrd: str | None) -> dict[str, Any]:
@@ -59,7 +61,8 @@ def run_trial(base: str, overrides: list[str], trial: dict[str, Any], bound: flo
     Args:
         base: The base experiment's path.
         overrides: ``KEY=VALUE`` overrides of the trial (controller, mismatch, seed).
-        trial: The trial's identity (index, controller, level, params, seed).
+        trial: The trial's identity (index, controller, level, params, seed; replicate and perturbation
+            if it has them).
         bound: The pass criterion's final position error in [m].
         rrd: Path of a recording to write, or None.
     """
@@ -68,7 +71,9 @@ def run_trial(base: str, overrides: list[str], trial: dict[str, Any], bound: flo
     from nlmpc_mj.sweep_config import PassCriterion
 
     row: dict[str, Any] = {k: trial[k] for k in ("index", "controller", "level", "seed")}
+    row["replicate"] = trial.get("replicate", 0)
     row.update(trial["params"])
+    row.update(trial.get("perturbation", {}))
     try:
         cfg = load_config(base, overrides)
         logger = None
@@ -93,6 +98,7 @@ def _flatten(m: dict[str, Any]) -> dict[str, Any]:
         "failure_reason": m["failure_reason"] or "",
         "error": "",
         "integrated_error": m["integrated_error"],
+        "integrated_position_error": m.get("integrated_position_error"),
         "final_position_error": m["final_position_error"],
         "final_heading_error": m["final_heading_error"],
         "settling_time": m["settling_time"],
@@ -222,8 +228,9 @@ def run_sweep(
                     row = future.result()
                 except Exception as exc:  # the worker itself died
                     row = {
-                        **{k: getattr(trial, k) for k in ("index", "controller", "level", "seed")},
+                        **{k: getattr(trial, k) for k in ("index", "controller", "level", "replicate", "seed")},
                         **trial.params,
+                        **trial.perturbation,
                         "status": "error",
                         "passed": False,
                         "error": f"worker failed: {type(exc).__name__}: {exc}",

@@ -21,7 +21,14 @@ Example::
     [pass]
     final_position_error = 0.05
     [margin]
+    pass_rate = 0.9                     # a value passes when >= 90% of its replicates pass
     "plant.mismatch.track_width_scale" = { nominal = 1.0, low = 0.3, high = 3.0, resolution = 0.01 }
+
+Replicates: ``replicates = N`` runs every grid point, Monte Carlo draw and margin evaluation N times.
+Each replicate has its own seed (sensor noise) and, once N > 1 or a ``[replicate]`` table is given, a
+small random perturbation of the initial condition (:class:`ReplicateSpec`, defaults documented there).
+Replicate r of a point gets the same seed and perturbation for every controller and, in a margin
+search, for every value searched: comparisons between them are paired.
 """
 
 from __future__ import annotations
@@ -40,7 +47,27 @@ from nlmpc_mj.errors import ConfigError
 from nlmpc_mj.experiments import resolve_experiment
 
 DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std")}
-TOP_KEYS = {"name", "description", "base", "seed", "set", "controllers", "grid", "montecarlo", "pass", "margin"}
+TOP_KEYS = {
+    "name",
+    "description",
+    "base",
+    "seed",
+    "set",
+    "controllers",
+    "grid",
+    "montecarlo",
+    "pass",
+    "margin",
+    "replicates",
+    "replicate",
+}
+DEFAULT_INITIAL_STATE_STD = (0.01, 0.01, 0.02)
+"""Replicates' default initial-pose perturbation std [m, m, rad]: 1 cm and about 1 degree, the order of a
+robot's pose uncertainty when it is put down to start."""
+DEFAULT_INITIAL_INPUT_STD = (0.0, 0.0)
+"""Replicates' default perturbation std of u(k) before the first sample [m/s, rad/s]: none."""
+DEFAULT_PASS_RATE = 0.9
+"""Fraction of a margin evaluation's replicates that must pass for the value to pass."""
 
 
 @dataclass(frozen=True)
@@ -55,6 +82,19 @@ class Distribution:
         a, b = np.asarray(self.a, dtype=float), np.asarray(self.b, dtype=float)
         value = np.asarray(rng.uniform(a, b) if self.kind == "uniform" else rng.normal(a, b))
         return value.tolist() if value.ndim else float(value)
+
+
+@dataclass(frozen=True)
+class ReplicateSpec:
+    """The random perturbation each replicate of a trial gets, on top of its own seed.
+
+    Attributes:
+        initial_state_std: Std of a Gaussian added to the base's initial [x, y, theta], [m, m, rad].
+        initial_input_std: Std of a Gaussian added to the base's initial [u, w], [m/s, rad/s].
+    """
+
+    initial_state_std: tuple[float, float, float] = DEFAULT_INITIAL_STATE_STD
+    initial_input_std: tuple[float, float] = DEFAULT_INITIAL_INPUT_STD
 
 
 @dataclass(frozen=True)
@@ -99,21 +139,47 @@ class Sweep:
     montecarlo: dict[str, Distribution]
     criterion: PassCriterion
     margin: dict[str, MarginSpec] = field(default_factory=dict)
+    replicates: int = 1
+    replicate: ReplicateSpec | None = None
+    """The perturbation of replicates, or None for none (a single replicate without a [replicate] table)."""
+    initial_state: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """The base's initial state (after [set]), which replicates perturb."""
+    initial_input: tuple[float, float] = (0.0, 0.0)
+    """The base's initial input (after [set]), which replicates perturb."""
+    margin_pass_rate: float = DEFAULT_PASS_RATE
 
 
 @dataclass(frozen=True)
 class Trial:
-    """One run of a sweep, as plain data: its index, controller, mismatch values and seed."""
+    """One run of a sweep, as plain data: its index, controller, mismatch values, replicate and seed.
+
+    Attributes:
+        index: Unique over the sweep, stable (results.csv and --resume use it).
+        controller: A name from [controllers].
+        level: The grid point ("key=value, ...") or "montecarlo".
+        params: The swept keys' values.
+        seed: The run's seed.
+        replicate: 0 .. replicates - 1.
+        perturbation: Overrides of the replicate's perturbation (initial_state, initial_input).
+    """
 
     index: int
     controller: str
     level: str
     params: dict[str, Any]
     seed: int
+    replicate: int = 0
+    perturbation: dict[str, Any] = field(default_factory=dict)
 
     def overrides(self, sweep: Sweep) -> list[str]:
-        values = {**sweep.common, **sweep.controllers[self.controller], **self.params, "seed": self.seed}
-        return [f"{k}={_literal(v)}" for k, v in values.items()]
+        values = {
+            **sweep.common,
+            **sweep.controllers[self.controller],
+            **self.params,
+            **self.perturbation,
+            "seed": self.seed,
+        }
+        return [f"{k}={toml_literal(v)}" for k, v in values.items()]
 
 
 def load_sweep(path: str | Path) -> Sweep:
@@ -138,6 +204,10 @@ def load_sweep(path: str | Path) -> Sweep:
     seed = raw.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(source, "seed", f"expected an integer >= 0, got {seed!r}")
+    replicates = raw.get("replicates", 1)
+    if isinstance(replicates, bool) or not isinstance(replicates, int) or replicates < 1:
+        raise ConfigError(source, "replicates", f"expected an integer >= 1, got {replicates!r}")
+    replicate = _replicate(raw, replicates, source)
     common = _table(raw.get("set", {}), "set", source)
     controllers = {
         k: _table(v, f"controllers.{k}", source)
@@ -151,7 +221,9 @@ def load_sweep(path: str | Path) -> Sweep:
     if not grid and not dists and "margin" not in raw:
         raise ConfigError(source, "grid", "a sweep needs a non-empty [grid], [montecarlo] or [margin]")
     criterion = _criterion(_table(raw.get("pass", {}), "pass", source), source)
-    margin = _margin(_table(raw.get("margin", {}), "margin", source), source)
+    margin_raw = dict(_table(raw.get("margin", {}), "margin", source))
+    pass_rate = _pass_rate(margin_raw.pop("pass_rate", DEFAULT_PASS_RATE), source)
+    margin = _margin(margin_raw, source)
     sweep = Sweep(
         name=str(raw.get("name", path.stem)),
         source=path,
@@ -164,18 +236,23 @@ def load_sweep(path: str | Path) -> Sweep:
         montecarlo=dists,
         criterion=criterion,
         margin=margin,
+        replicates=replicates,
+        replicate=replicate,
+        margin_pass_rate=pass_rate,
     )
     _check_keys(sweep)
+    sweep = _with_initial_condition(sweep)
     _check_overlaps(sweep)
     _check_draws(sweep)
     return sweep
 
 
 def trials(sweep: Sweep) -> list[Trial]:
-    """Every trial: the grid's points, then the Monte Carlo draws, for each controller.
+    """Every trial: the grid's points, then the Monte Carlo draws, for each controller and replicate.
 
-    Seeds come from ``numpy.random.SeedSequence(sweep.seed)`` spawned by the trial index, and the
-    Monte Carlo draws from that same per-trial sequence, so results do not depend on order or workers.
+    Seeds come from ``numpy.random.SeedSequence(sweep.seed)`` spawned by (kind, point, replicate), and the
+    Monte Carlo draws from (1, draw), so results do not depend on order or workers, and replicate r of a
+    point has the same seed and perturbation for every controller (paired comparisons).
     """
     points: list[tuple[str, dict[str, Any]]] = []
     if sweep.grid:
@@ -187,15 +264,44 @@ def trials(sweep: Sweep) -> list[Trial]:
     out: list[Trial] = []
     index = 0
     for name in sweep.controllers:
-        for level, params in points:
-            out.append(Trial(index, name, level, params, _seed(sweep.seed, index)))
-            index += 1
+        for point, (level, params) in enumerate(points):
+            for r in range(sweep.replicates):
+                key = (0, point, r)
+                out.append(Trial(index, name, level, params, _seed(sweep.seed, key), r, perturbation(sweep, key)))
+                index += 1
     for draw in range(sweep.montecarlo_trials):
         rng = np.random.default_rng(np.random.SeedSequence(sweep.seed, spawn_key=(1, draw)))
         params = {real: value for k, d in sweep.montecarlo.items() for value in [d.draw(rng)] for real in linked(k)}
         for name in sweep.controllers:
-            out.append(Trial(index, name, "montecarlo", params, _seed(sweep.seed, index)))
-            index += 1
+            for r in range(sweep.replicates):
+                key = (2, draw, r)
+                out.append(
+                    Trial(index, name, "montecarlo", params, _seed(sweep.seed, key), r, perturbation(sweep, key))
+                )
+                index += 1
+    return out
+
+
+def margin_replicates(sweep: Sweep) -> list[tuple[int, dict[str, Any]]]:
+    """(seed, perturbation) of each replicate of a margin evaluation: the same for every value searched
+    and every controller."""
+    return [(_seed(sweep.seed, (3, r)), perturbation(sweep, (3, r))) for r in range(sweep.replicates)]
+
+
+def perturbation(sweep: Sweep, key: tuple[int, ...]) -> dict[str, Any]:
+    """The overrides that perturb replicate ``key``'s initial condition (none without a perturbation)."""
+    spec = sweep.replicate
+    if spec is None:
+        return {}
+    rng = np.random.default_rng(np.random.SeedSequence(sweep.seed, spawn_key=(4, *key)))
+    out: dict[str, Any] = {}
+    for name, nominal, std in (
+        ("initial_state", sweep.initial_state, spec.initial_state_std),
+        ("initial_input", sweep.initial_input, spec.initial_input_std),
+    ):
+        noise = rng.normal(0.0, 1.0, len(nominal)) * np.asarray(std)  # drawn even where std is 0: stable streams
+        if np.any(np.asarray(std) > 0):
+            out[name] = [round(float(v), 12) for v in np.asarray(nominal) + noise]
     return out
 
 
@@ -204,8 +310,48 @@ def linked(key: str) -> list[str]:
     return [k.strip() for k in key.split("+")]
 
 
-def _seed(sweep_seed: int, index: int) -> int:
-    return int(np.random.SeedSequence(sweep_seed, spawn_key=(0, index)).generate_state(1)[0])
+def _seed(sweep_seed: int, key: tuple[int, ...]) -> int:
+    return int(np.random.SeedSequence(sweep_seed, spawn_key=key).generate_state(1)[0])
+
+
+def _replicate(raw: dict[str, Any], replicates: int, source: str) -> ReplicateSpec | None:
+    """The [replicate] table: the perturbation of each replicate (defaults once replicates > 1)."""
+    if "replicate" not in raw and replicates == 1:
+        return None
+    table = _table(raw.get("replicate", {}), "replicate", source)
+    fields = {"initial_state_std": 3, "initial_input_std": 2}
+    unknown = sorted(set(table) - set(fields))
+    if unknown:
+        raise ConfigError(source, f"replicate.{unknown[0]}", f"unknown key; valid keys: {', '.join(fields)}")
+    values = {}
+    for name, n in fields.items():
+        if name not in table:
+            continue
+        value = table[name]
+        if (
+            not isinstance(value, list)
+            or len(value) != n
+            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+            or not all(math.isfinite(v) and v >= 0 for v in value)
+        ):
+            raise ConfigError(source, f"replicate.{name}", f"expected a list of {n} finite numbers >= 0, got {value!r}")
+        values[name] = tuple(float(v) for v in value)
+    return ReplicateSpec(**values)
+
+
+def _pass_rate(value: Any, source: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value <= 1:
+        raise ConfigError(source, "margin.pass_rate", f"expected a number in (0, 1], got {value!r}")
+    return float(value)
+
+
+def _with_initial_condition(sweep: Sweep) -> Sweep:
+    """Record the base's initial state and input after [set], which replicates perturb."""
+    import dataclasses
+
+    overrides = [f"{k}={toml_literal(v)}" for k, v in sweep.common.items()]
+    cfg = load_config(sweep.base, overrides)
+    return dataclasses.replace(sweep, initial_state=cfg.initial_state, initial_input=cfg.initial_input)
 
 
 def _table(value: Any, key: str, source: str) -> dict[str, Any]:
@@ -299,7 +445,7 @@ def _check_keys(sweep: Sweep) -> None:
         raw = _deepcopy(base_raw)
         try:
             for key, value in {**sweep.common, **overrides}.items():
-                apply_override(raw, f"{key}={_literal(value)}")
+                apply_override(raw, f"{key}={toml_literal(value)}")
             config_from_dict(raw, str(sweep.base))
         except ConfigError as exc:
             raise ConfigError(source, where, f"{exc.key}: {exc.problem}" if exc.key else exc.problem) from None
@@ -318,6 +464,16 @@ def _check_overlaps(sweep: Sweep) -> None:
                 raise ConfigError(source, f"{where}.{key}", "is also swept ([grid], [montecarlo] or [margin])")
     if "seed" in swept:
         raise ConfigError(source, "grid.seed", "seeds are derived per trial from the sweep's seed")
+    if sweep.replicate is not None:
+        perturbed = {"initial_state", "initial_input"}
+        for where, table in [
+            *((f"controllers.{n}", o) for n, o in sweep.controllers.items()),
+            ("grid", dict.fromkeys(swept)),
+        ]:
+            for key in perturbed & set(table):
+                raise ConfigError(
+                    source, f"{where}.{key}", "is perturbed per replicate ([replicate]); set it in the base or [set]"
+                )
 
 
 def _check_draws(sweep: Sweep) -> None:
@@ -345,16 +501,16 @@ def _deepcopy(raw: dict[str, Any]) -> dict[str, Any]:
     return {k: _deepcopy(v) if isinstance(v, dict) else v for k, v in raw.items()}
 
 
-def _literal(value: Any) -> str:
+def toml_literal(value: Any) -> str:
     """A TOML literal for an override value."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, list):
-        return "[" + ", ".join(_literal(v) for v in value) + "]"
+        return "[" + ", ".join(toml_literal(v) for v in value) + "]"
     if isinstance(value, dict):
-        return "{" + ", ".join(f"{k} = {_literal(v)}" for k, v in value.items()) + "}"
+        return "{" + ", ".join(f"{k} = {toml_literal(v)}" for k, v in value.items()) + "}"
     if isinstance(value, float):
         return repr(float(value))
     return str(value)

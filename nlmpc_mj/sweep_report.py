@@ -1,13 +1,23 @@
-"""Summaries and figures of a sweep's results: success rates, error statistics, CVaR, plots."""
+"""Summaries and figures of a sweep's results: success rates and error statistics with 95% intervals,
+CVaR, spread across replicates, paired comparisons, plots."""
 
 from __future__ import annotations
 
 import io
 from collections import defaultdict
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from nlmpc_mj.stats import (
+    CHAOTIC_CV,
+    bootstrap_interval,
+    coefficient_of_variation,
+    mcnemar_exact,
+    paired_difference_interval,
+    wilson_interval,
+)
 from nlmpc_mj.sweep_config import Sweep, linked
 
 
@@ -20,26 +30,58 @@ def cvar(values: np.ndarray, alpha: float = 0.9) -> float:
     return float(values[-k:].mean())
 
 
-def group_stats(rows: list[dict[str, Any]]) -> dict[str, float]:
-    """The statistics of one (controller, level) group."""
-    ie = np.array([r["integrated_error"] for r in rows if isinstance(r.get("integrated_error"), int | float)])
-    fe = np.array([r["final_position_error"] for r in rows if isinstance(r.get("final_position_error"), int | float)])
+def group_stats(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The statistics of one (controller, level) group, with 95% intervals.
+
+    success: the pass fraction, with its Wilson interval; IE, position IE and final error: medians with
+    percentile-bootstrap intervals; ie_cv: the coefficient of variation of the IE across the group.
+    """
+    ie = _finite(rows, "integrated_error")
+    pos = _finite(rows, "integrated_position_error")
+    fe = _finite(rows, "final_position_error")
     solved = [r for r in rows if isinstance(r.get("steps"), int) and r["steps"] > 0]
     fails = sum(r["solver_failures"] for r in solved if isinstance(r.get("solver_failures"), int))
     steps = sum(r["steps"] for r in solved)
+    passed = sum(1 for r in rows if r.get("passed") is True)
     return {
         "trials": len(rows),
-        "success": sum(1 for r in rows if r.get("passed") is True) / len(rows) if rows else float("nan"),
-        "ie_median": float(np.median(ie)) if len(ie) else float("nan"),
+        "passed": passed,
+        "success": passed / len(rows) if rows else float("nan"),
+        "success_ci": wilson_interval(passed, len(rows)),
+        "ie_median": _median(ie),
+        "ie_ci": bootstrap_interval(ie),
         "ie_p90": float(np.percentile(ie, 90)) if len(ie) else float("nan"),
         "ie_cvar90": cvar(ie),
-        "final_median": float(np.median(fe)) if len(fe) else float("nan"),
+        "ie_cv": coefficient_of_variation(ie),
+        "pos_ie_median": _median(pos),
+        "pos_ie_ci": bootstrap_interval(pos),
+        "final_median": _median(fe),
+        "final_ci": bootstrap_interval(fe),
         "solver_failure_rate": fails / steps if steps else float("nan"),
         "errors": sum(1 for r in rows if r.get("status") == "error"),
     }
 
 
-def summarise(rows: list[dict[str, Any]]) -> dict[tuple[str, str], dict[str, float]]:
+def spread_flag(s: dict[str, Any]) -> str:
+    """Where the outcome is not one outcome: replicates both pass and fail, or the IE varies widely."""
+    flags = []
+    if 0 < s["passed"] < s["trials"]:
+        flags.append("mixed")
+    if s["ie_cv"] == s["ie_cv"] and s["ie_cv"] > CHAOTIC_CV:
+        flags.append("chaotic")
+    return ", ".join(flags)
+
+
+def _finite(rows: list[dict[str, Any]], key: str) -> np.ndarray:
+    values = [r.get(key) for r in rows]
+    return np.array([v for v in values if isinstance(v, int | float) and not isinstance(v, bool) and v == v])
+
+
+def _median(values: np.ndarray) -> float:
+    return float(np.median(values)) if len(values) else float("nan")
+
+
+def summarise(rows: list[dict[str, Any]]) -> dict[tuple[str, str], dict[str, Any]]:
     """Statistics per (controller, level), in first-seen order."""
     groups: dict[tuple[str, str], list] = defaultdict(list)
     for r in sorted(rows, key=lambda r: r["index"]):
@@ -47,30 +89,131 @@ def summarise(rows: list[dict[str, Any]]) -> dict[tuple[str, str], dict[str, flo
     return {k: group_stats(v) for k, v in groups.items()}
 
 
+@dataclass(frozen=True)
+class PairedComparison:
+    """Two controllers' pass/fail outcomes on the same draws (same mismatch, seed and perturbation).
+
+    Attributes:
+        a, b: Controller names.
+        pairs: Draws where both ran.
+        rate_a, rate_b: Pass rates.
+        difference: rate_a - rate_b, with its paired bootstrap 95% interval ``interval``.
+        a_only, b_only: Discordant pairs (a passes and b fails; the reverse).
+        p_value: Exact McNemar p-value (two-sided).
+    """
+
+    a: str
+    b: str
+    pairs: int
+    rate_a: float
+    rate_b: float
+    difference: float
+    interval: tuple[float, float]
+    a_only: int
+    b_only: int
+    p_value: float
+
+
+def paired_comparisons(rows: list[dict[str, Any]], level: str = "montecarlo") -> list[PairedComparison]:
+    """Every pair of controllers on ``level``'s rows, paired by seed (one seed per draw and replicate)."""
+    by: dict[str, dict[Any, bool]] = defaultdict(dict)
+    for r in rows:
+        if str(r["level"]) == level:
+            by[str(r["controller"])][r["seed"]] = r.get("passed") is True
+    out = []
+    names = list(by)
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            seeds = sorted(set(by[a]) & set(by[b]))
+            if not seeds:
+                continue
+            pa = [by[a][k] for k in seeds]
+            pb = [by[b][k] for k in seeds]
+            diff, interval = paired_difference_interval(pa, pb)
+            out.append(
+                PairedComparison(
+                    a,
+                    b,
+                    len(seeds),
+                    float(np.mean(pa)),
+                    float(np.mean(pb)),
+                    diff,
+                    interval,
+                    sum(x and not y for x, y in zip(pa, pb, strict=True)),
+                    sum(y and not x for x, y in zip(pa, pb, strict=True)),
+                    mcnemar_exact(pa, pb),
+                )
+            )
+    return out
+
+
 def summary_markdown(sweep: Sweep, rows: list[dict[str, Any]], command: str) -> str:
-    """summary.md: one table row per controller and mismatch level."""
+    """summary.md: one table row per controller and mismatch level, with 95% intervals."""
     lines = [
         f"# Sweep {sweep.name}",
         "",
-        f"Produced by `{command}`: {len(rows)} trials, base `{sweep.base.name}`, seed {sweep.seed}. "
-        "A trial passes if it completes (no tipping, no physics failure) with final position error "
-        f"<= {sweep.criterion.final_position_error} m. "
-        "IE is the integrated error (1/T) int |x - r|^2 dt; CVaR(0.9) is the mean of its worst 10%; solver-failure "
-        "rate is failed solves per solve.",
+        f"Produced by `{command}`: {len(rows)} trials, base `{sweep.base.name}`, seed {sweep.seed}, "
+        f"{sweep.replicates} replicate(s) per point"
+        + (
+            f" (initial state perturbed by N(0, {list(sweep.replicate.initial_state_std)}) [m, m, rad]"
+            f", initial input by N(0, {list(sweep.replicate.initial_input_std)}), each with its own seed)"
+            if sweep.replicate is not None
+            else ""
+        )
+        + ". A trial passes if it completes (no tipping, no physics failure) with final position error "
+        f"<= {sweep.criterion.final_position_error} m.",
         "",
-        "| controller | mismatch | trials | success | IE median | IE p90 | IE CVaR(0.9) | final error median [m] | "
+        "- **success**: the pass fraction, with its Wilson 95% interval.",
+        "- **IE**: the paper's integrated error (1/T) int |x - r|^2 dt over [x, y, theta] (an extra turn of the "
+        "continuous heading counts (2 pi)^2 while it lasts); **position IE**: the same over [x, y] only [m^2]. "
+        "Medians, with percentile-bootstrap 95% intervals (4000 resamples, fixed seed).",
+        "- **IE CVaR(0.9)**: the mean of the worst 10% of IE. **IE CV**: its coefficient of variation across the "
+        f"group. **spread**: `mixed` where replicates both pass and fail, `chaotic` where IE CV > {CHAOTIC_CV}: "
+        "there the outcome bifurcates and one trial is not a measurement.",
+        "- A difference between two rows is claimed only where their intervals do not overlap.",
+        "",
+        "| controller | mismatch | n | success | success 95% CI | IE median | IE 95% CI | position IE median | "
+        "position IE 95% CI | final error median [m] | final error 95% CI | IE CVaR(0.9) | IE CV | spread | "
         "solver-failure rate |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for (controller, level), s in summarise(rows).items():
         lines.append(
-            f"| {controller} | {level} | {s['trials']} | {s['success']:.0%} | {_g(s['ie_median'])} | "
-            f"{_g(s['ie_p90'])} | {_g(s['ie_cvar90'])} | {_g(s['final_median'])} | {_g(s['solver_failure_rate'])} |"
+            f"| {controller} | {level} | {s['trials']} | {s['success']:.0%} | {_ci(s['success_ci'], '.2f')} | "
+            f"{_g(s['ie_median'])} | {_ci(s['ie_ci'])} | {_g(s['pos_ie_median'])} | {_ci(s['pos_ie_ci'])} | "
+            f"{_g(s['final_median'])} | {_ci(s['final_ci'])} | {_g(s['ie_cvar90'])} | {_g(s['ie_cv'])} | "
+            f"{spread_flag(s)} | {_g(s['solver_failure_rate'])} |"
         )
+    pairs = paired_comparisons(rows)
+    if pairs:
+        lines += [
+            "",
+            "## Paired comparisons on the Monte Carlo draws",
+            "",
+            "Each pair of controllers on the same draws (same mismatch, seed and perturbation): the difference in "
+            "pass rate (a minus b) with a paired bootstrap 95% interval, the discordant draws, and the exact "
+            "McNemar p-value (two-sided). A difference is claimed where the interval excludes 0.",
+            "",
+            "| a | b | draws | pass rate a | pass rate b | difference | difference 95% CI | a only | b only | "
+            "McNemar p |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for c in pairs:
+            lines.append(
+                f"| {c.a} | {c.b} | {c.pairs} | {c.rate_a:.0%} | {c.rate_b:.0%} | {c.difference:+.3f} | "
+                f"{_ci(c.interval, '+.3f')} | {c.a_only} | {c.b_only} | {c.p_value:.3g} |"
+            )
     errors = [r for r in rows if r.get("status") == "error"]
     if errors:
         lines += ["", f"{len(errors)} trials raised; first: `{errors[0].get('error')}`."]
     return "\n".join(lines) + "\n"
+
+
+def _ci(interval: tuple[float, float], spec: str = ".3g") -> str:
+    lo, hi = interval
+    if lo != lo or hi != hi:
+        return "n/a"
+    return f"[{lo:{spec}}, {hi:{spec}}]"
 
 
 def _g(value: float) -> str:
@@ -91,17 +234,37 @@ def figures(sweep: Sweep, rows: list[dict[str, Any]]) -> dict[str, bytes]:
         return out
     if len(keys) == 1:
         key = keys[0]
-        fig, axes = plt.subplots(1, 2, figsize=(10, 4), layout="constrained")
-        for controller in sweep.controllers:
-            mine = sorted((r for r in grid_rows if r["controller"] == controller), key=lambda r: _num(r[key]))
-            xs = [_num(r[key]) for r in mine]
-            axes[0].plot(xs, [1.0 if r.get("passed") else 0.0 for r in mine], "o-", label=controller)
-            axes[1].semilogy(xs, [max(_num(r.get("integrated_error")), 1e-6) for r in mine], "o-", label=controller)
-        axes[0].set_ylabel("passed (1) / failed (0)")
-        axes[1].set_ylabel("integrated error")
+        stats = summarise(grid_rows)
+        levels = list(dict.fromkeys(str(r["level"]) for r in sorted(grid_rows, key=lambda r: r["index"])))
+        first = {str(r["level"]): r[key] for r in grid_rows}
+        numeric = all(np.isfinite(_num(first[lv])) for lv in levels)
+        if numeric:
+            levels.sort(key=lambda lv: _num(first[lv]))
+        xs = np.array([_num(first[lv]) for lv in levels]) if numeric else np.arange(len(levels), dtype=float)
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), layout="constrained")
+        width = 0.02 * (np.ptp(xs) or 1.0)
+        for j, controller in enumerate(sweep.controllers):
+            got = [(x, stats[(controller, lv)]) for x, lv in zip(xs, levels, strict=True) if (controller, lv) in stats]
+            if not got:
+                continue
+            x = np.array([g[0] for g in got]) + (j - len(sweep.controllers) / 2) * width
+            rate = np.array([g[1]["success"] for g in got])
+            ci = np.array([g[1]["success_ci"] for g in got])
+            axes[0].errorbar(x, rate, yerr=[rate - ci[:, 0], ci[:, 1] - rate], fmt="o-", capsize=3, label=controller)
+            ie = np.array([max(g[1]["ie_median"], 1e-6) for g in got])
+            ie_ci = np.array([g[1]["ie_ci"] for g in got])
+            ie_ci = np.where(np.isfinite(ie_ci), np.maximum(ie_ci, 1e-6), ie[:, None])
+            axes[1].errorbar(x, ie, yerr=[ie - ie_ci[:, 0], ie_ci[:, 1] - ie], fmt="o-", capsize=3, label=controller)
+        axes[1].set_yscale("log")
+        n = sweep.replicates
+        axes[0].set_ylabel(f"success rate ({n} replicates, Wilson 95% CI)")
+        axes[1].set_ylabel("median integrated error (bootstrap 95% CI)")
         for ax in axes:
             ax.set_xlabel(key)
             ax.grid(alpha=0.3)
+            if not numeric:
+                ax.set_xticks(xs, [lv.split("=", 1)[-1] for lv in levels], fontsize=8)
+        axes[0].set_ylim(-0.05, 1.05)
         axes[0].legend(fontsize=8)
         fig.suptitle(f"{sweep.name}: {key}")
         out[f"{key.rsplit('.', 1)[-1]}.png"] = _png(fig)
@@ -114,16 +277,17 @@ def figures(sweep: Sweep, rows: list[dict[str, Any]]) -> dict[str, bytes]:
         )
         for ax, controller in zip(axes[0], sweep.controllers, strict=True):
             img = np.full((len(ys), len(xs)), np.nan)
+            cells: dict[tuple[int, int], list[float]] = defaultdict(list)
             for r in grid_rows:
                 if r["controller"] == controller:
-                    img[ys.index(_num(r[b])), xs.index(_num(r[a]))] = np.log10(
-                        max(_num(r.get("integrated_error")), 1e-6)
-                    )
+                    cells[(ys.index(_num(r[b])), xs.index(_num(r[a])))].append(_num(r.get("integrated_error")))
+            for (iy, ix), values in cells.items():  # the median over replicates
+                img[iy, ix] = np.log10(max(float(np.nanmedian(values)), 1e-6))
             im = ax.imshow(img, origin="lower", aspect="auto", extent=[xs[0], xs[-1], ys[0], ys[-1]], cmap="viridis")
             ax.set_title(controller, fontsize=9)
             ax.set_xlabel(a.rsplit(".", 1)[-1])
             ax.set_ylabel(b.rsplit(".", 1)[-1])
-        fig.colorbar(im, ax=axes[0].tolist(), label="log10 integrated error")
+        fig.colorbar(im, ax=axes[0].tolist(), label="log10 median integrated error")
         out["heatmap.png"] = _png(fig)
     return out
 

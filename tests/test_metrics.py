@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from nlmpc_mj.metrics import integrated_error, settling_time
+from nlmpc_mj.metrics import integrated_error, integrated_position_error, settling_time
 
 
 def test_integrated_error_of_an_exponential_decay():
@@ -22,3 +22,15 @@ def test_settling_time_is_the_last_entry_into_the_band():
     assert settling_time(t, poses, np.zeros_like(poses)) == pytest.approx(5.01)
     poses[:, 2] = 0.03  # heading never inside 0.02 rad
     assert settling_time(t, poses, np.zeros_like(poses)) is None
+
+
+def test_integrated_position_error_ignores_an_extra_turn_of_the_heading():
+    """On the reference path but one full turn behind in the continuous heading: the paper's measure counts
+    (2 pi)^2, the position-only one nothing."""
+    t = np.linspace(0.0, 2.0, 201)
+    refs = np.stack([np.cos(t), np.sin(t), t], -1)
+    poses = refs + np.array([0.0, 0.0, 2 * np.pi])
+    assert integrated_error(t, poses, refs) == pytest.approx((2 * np.pi) ** 2)
+    assert integrated_position_error(t, poses, refs) == 0.0
+    poses[:, 0] += 0.1
+    assert integrated_position_error(t, poses, refs) == pytest.approx(0.01)

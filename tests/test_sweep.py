@@ -8,12 +8,11 @@ import time
 import numpy as np
 import pytest
 
-from nlmpc_mj import margin as margin_module
 from nlmpc_mj.errors import OutputError
-from nlmpc_mj.margin import Margin, search
+from nlmpc_mj.margin import Evaluation, Search, run_margins
 from nlmpc_mj.sweep import executor, read_results, run_sweep, run_trial
-from nlmpc_mj.sweep_config import load_sweep, trials
-from nlmpc_mj.sweep_report import cvar, summarise
+from nlmpc_mj.sweep_config import MarginSpec, load_sweep, trials
+from nlmpc_mj.sweep_report import cvar, paired_comparisons, spread_flag, summarise
 
 SWEEP = """
 name = "small"
@@ -118,15 +117,35 @@ def test_cvar_and_group_statistics():
     ]
     s = summarise(rows)[("c", "l")]
     assert s["success"] == 0.75 and s["ie_median"] == 1.5 and s["solver_failure_rate"] == pytest.approx(0.1)
+    # Wilson 95% interval of 3 of 4, by hand: (p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)
+    z, n, p = 1.959963984540054, 4, 0.75
+    centre, half = p + z * z / (2 * n), z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    assert s["success_ci"] == pytest.approx(((centre - half) / (1 + z * z / n), (centre + half) / (1 + z * z / n)))
+    assert s["ie_ci"][0] <= 1.5 <= s["ie_ci"][1] and s["ie_ci"][0] >= 0.0 and s["ie_ci"][1] <= 3.0
+    assert s["ie_cv"] == pytest.approx(np.std([0, 1, 2, 3], ddof=1) / 1.5)
+    assert spread_flag(s) == "mixed, chaotic"
+
+
+def test_paired_comparisons_pair_by_seed_and_count_discordant_draws():
+    rows = [
+        {"index": i, "controller": c, "level": "montecarlo", "seed": seed, "passed": passed}
+        for i, (c, seed, passed) in enumerate(
+            [("a", 1, True), ("b", 1, False), ("a", 2, True), ("b", 2, False), ("a", 3, True), ("b", 3, True)]
+        )
+    ]
+    (c,) = paired_comparisons(rows)
+    assert (c.a, c.b, c.pairs, c.a_only, c.b_only) == ("a", "b", 3, 2, 0)
+    assert c.difference == pytest.approx(2 / 3) and c.p_value == pytest.approx(0.5)  # 2 * 0.5^2
 
 
 def test_results_csv_header_has_the_swept_keys(sweep, tmp_path):
     run(sweep, _Inline(), tmp_path / "h.csv")
     header = next(csv.reader((tmp_path / "h.csv").open()))
-    assert header[:6] == [
+    assert header[:7] == [
         "index",
         "controller",
         "level",
+        "replicate",
         "seed",
         "plant.mismatch.sensor_noise_std",
         "plant.mismatch.measurement_delay",
@@ -148,17 +167,64 @@ class _Inline:
     ("threshold", "expected", "beyond", "nominal_fails"),
     [(1.37, 0.37, False, False), (5.0, 1.0, True, False), (0.5, 0.0, False, True)],
 )
-def test_bisection_finds_the_margin_within_its_resolution(monkeypatch, threshold, expected, beyond, nominal_fails):
-    """A fake trial passes below a threshold: the search must bracket it to the resolution."""
-
-    def fake(base, overrides, trial, bound, rrd):
-        value = float(next(o for o in overrides if o.startswith("k=")).split("=")[1])
-        return {"passed": value < threshold, "final_position_error": 0.0}
-
-    monkeypatch.setattr(margin_module, "run_trial", fake)
-    found = Margin(**search("b", [], "k", 1.0, 2.0, 0.01, 0.05, 0, "c", "+"))
+def test_bisection_finds_the_margin_within_its_resolution(threshold, expected, beyond, nominal_fails):
+    """Values below a threshold pass: the search must bracket it to the resolution."""
+    search = Search("c", "k", "+", MarginSpec(1.0, 0.0, 2.0, 0.01), 0.9)
+    while (value := search.next_value()) is not None:
+        search.record(Evaluation(value, 10 if value < threshold else 0, 10))
+    found = search.result
     assert found.beyond_range is beyond and found.fails_at_nominal is nominal_fails
     assert found.margin <= expected + 1e-12 and found.margin >= expected - 0.01
+    if not beyond and not nominal_fails:
+        assert found.good.value < threshold <= found.bad.value and found.bad.value - found.good.value <= 0.01
+
+
+def test_a_margin_value_passes_only_at_the_pass_rate_of_its_replicates():
+    """9 of 10 replicates pass below 1.5, 8 of 10 from there to 1.8, none beyond: at pass_rate 0.9 the margin
+    stops at 1.5, at 0.8 at 1.8."""
+
+    def passed(value):
+        return 9 if value < 1.5 else 8 if value < 1.8 else 0
+
+    for rate, edge in ((0.9, 1.5), (0.8, 1.8)):
+        search = Search("c", "k", "+", MarginSpec(1.0, 0.0, 3.0, 0.001), rate)
+        while (value := search.next_value()) is not None:
+            search.record(Evaluation(value, passed(value), 10))
+        assert search.result.good.value < edge <= search.result.bad.value
+        assert search.result.good.passed == passed(search.result.good.value)
+
+
+def test_margins_run_every_replicate_with_its_own_seed_on_the_pool(tmp_path):
+    path = tmp_path / "m.toml"
+    path.write_text(
+        SWEEP.split("[grid]")[0].replace("seed = 3", "seed = 3\nreplicates = 3")
+        + '[margin]\npass_rate = 0.6\n"plant.mismatch.measurement_delay" = '
+        "{ nominal = 0.0, low = 0.0, high = 0.3, resolution = 0.05 }\n"
+    )
+    sweep = load_sweep(path)
+    calls = []
+
+    def fake(base, overrides, trial, bound, rrd):
+        calls.append((trial["controller"], trial["seed"], overrides))
+        value = float(next(o for o in overrides if "measurement_delay=" in o).split("=")[1])
+        return {"passed": value < 0.1 * (1 + trial["replicate"]), "final_position_error": 0.0}
+
+    import nlmpc_mj.margin as margin_module
+
+    original = margin_module.run_trial
+    margin_module.run_trial = fake
+    try:
+        found = run_margins(sweep, _Inline())
+    finally:
+        margin_module.run_trial = original
+    assert len(found) == 2 and all(m.direction == "+" for m in found)
+    for m in found:  # 2 of 3 replicates pass below 0.2: at pass_rate 0.6 the margin is 0.2 (resolution 0.05)
+        assert m.good.value < 0.2 <= m.bad.value and m.bad.value - m.good.value <= 0.05
+        assert (m.good.passed, m.bad.passed) == (2, 1)
+        assert m.trials == 3 * m.evaluations
+    seeds = {s for _, s, _ in calls}
+    assert len(seeds) == 3  # one seed per replicate, the same for every value and controller
+    assert all(any(o.startswith("initial_state=") for o in overrides) for _, _, overrides in calls)
 
 
 def test_rrd_failed_keeps_exactly_the_failed_trials_recordings(sweep, tmp_path):

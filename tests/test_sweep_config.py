@@ -38,22 +38,53 @@ def test_trials_cover_controllers_grid_and_draws(tmp_path):
     ts = trials(sweep)
     assert len(ts) == 2 * 2 + 3 * 2
     assert [t.index for t in ts] == list(range(10))
-    assert len({t.seed for t in ts}) == 10
+    # one seed per grid point and per draw, shared by the controllers (paired comparison)
+    assert len({t.seed for t in ts}) == 2 + 3
+    assert ts[0].seed == ts[2].seed and ts[0].controller != ts[2].controller
     mc = [t for t in ts if t.level == "montecarlo"]
     # each draw is shared by both controllers (paired comparison), and within its range
     assert mc[0].params == mc[1].params and mc[0].params != mc[2].params
+    assert mc[0].seed == mc[1].seed != mc[2].seed
     assert all(0.0 <= t.params["plant.mismatch.measurement_delay"] <= 0.05 for t in mc)
     assert ts[0].overrides(sweep)[0] == "duration=2.0"
 
 
-def test_trials_are_the_same_every_time_and_seeds_depend_only_on_index(tmp_path):
+def test_trials_are_the_same_every_time_and_seeds_depend_only_on_point_and_replicate(tmp_path):
     a = trials(load_sweep(write(tmp_path, SWEEP)))
     b = trials(load_sweep(write(tmp_path, SWEEP)))
     assert a == b
     other = trials(load_sweep(write(tmp_path, SWEEP.replace("seed = 7", "seed = 8"))))
     assert [t.seed for t in other] != [t.seed for t in a]
-    expected = int(np.random.SeedSequence(7, spawn_key=(0, 3)).generate_state(1)[0])
-    assert a[3].seed == expected
+    expected = int(np.random.SeedSequence(7, spawn_key=(0, 1, 0)).generate_state(1)[0])  # grid point 1
+    assert a[3].seed == expected and a[3].level == a[1].level
+
+
+def test_replicates_get_their_own_seeds_and_perturbations_shared_across_controllers(tmp_path):
+    sweep = load_sweep(write(tmp_path, SWEEP.replace("seed = 7", "seed = 7\nreplicates = 4")))
+    ts = trials(sweep)
+    assert len(ts) == (2 * 2 + 3 * 2) * 4
+    assert len({t.index for t in ts}) == len(ts)
+    first = [t for t in ts if t.controller == "a" and t.level == ts[0].level]
+    assert [t.replicate for t in first] == [0, 1, 2, 3] and len({t.seed for t in first}) == 4
+    other = [t for t in ts if t.controller == "b" and t.level == ts[0].level]
+    assert [(t.seed, t.perturbation) for t in first] == [(t.seed, t.perturbation) for t in other]
+    # the default perturbation: N(0, [0.01, 0.01, 0.02]) around the base's initial state [-0.5, 0.5, 1.0]
+    states = np.array([t.perturbation["initial_state"] for t in ts if t.controller == "a"])
+    assert "initial_input" not in ts[0].perturbation
+    dev = states - np.array([-0.5, 0.5, 1.0])
+    assert np.all(np.abs(dev) < 5 * np.array([0.01, 0.01, 0.02])) and np.all(np.std(dev, axis=0) > 0)
+    assert f"initial_state={ts[0].perturbation['initial_state']}".replace(" ", "") in [
+        o.replace(" ", "") for o in ts[0].overrides(sweep)
+    ]
+
+
+def test_a_replicate_table_sets_the_perturbation_and_one_replicate_has_none(tmp_path):
+    single = trials(load_sweep(write(tmp_path, SWEEP)))
+    assert all(t.perturbation == {} and t.replicate == 0 for t in single)
+    text = SWEEP.replace("seed = 7", "seed = 7\nreplicates = 2") + "[replicate]\ninitial_state_std = [0.0, 0.0, 0.1]\n"
+    ts = trials(load_sweep(write(tmp_path, text)))
+    dev = np.array([t.perturbation["initial_state"] for t in ts]) - np.array([-0.5, 0.5, 1.0])
+    assert np.all(dev[:, :2] == 0) and np.all(dev[:, 2] != 0)
 
 
 def test_linked_keys_set_both(tmp_path):
@@ -121,6 +152,24 @@ def test_linked_keys_set_both(tmp_path):
             "is also swept",
         ),
         ("set = { duration = 2.0 }", "set = { duration = 2.0, seed = 3 }", "set.seed", "derived per trial"),
+        ("seed = 7", "seed = 7\nreplicates = 0", "replicates", "integer >= 1"),
+        ("seed = 7", "seed = 7\nreplicates = 2.5", "replicates", "integer >= 1"),
+        ("seed = 7", "seed = 7\nreplicates = true", "replicates", "integer >= 1"),
+        ("[montecarlo]\n", "[replicate]\nbogus = 1\n[montecarlo]\n", "replicate.bogus", "unknown key; valid keys"),
+        (
+            "[montecarlo]\n",
+            "[replicate]\ninitial_state_std = [0.01, -0.01, 0.0]\n[montecarlo]\n",
+            "replicate.initial_state_std",
+            "finite numbers >= 0",
+        ),
+        ("[montecarlo]\n", "[margin]\npass_rate = 0.0\n[montecarlo]\n", "margin.pass_rate", "in (0, 1]"),
+        ("[montecarlo]\n", "[margin]\npass_rate = 1.5\n[montecarlo]\n", "margin.pass_rate", "in (0, 1]"),
+        (
+            'b = { "controller.weight_growth" = 1.0 }',
+            'b = { "initial_state" = [0.0, 0.0, 0.0] }\n[replicate]',
+            "controllers.b.initial_state",
+            "perturbed per replicate",
+        ),
     ],
 )
 def test_bad_sweeps_name_the_key(tmp_path, old, new, key, fragment):
@@ -148,3 +197,21 @@ def test_cli_rejects_a_bad_sweep_before_any_trial(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.startswith(f"error: {bad}: montecarlo.keys.plant.mismatch.measurement_delay: ")
     assert "Traceback" not in proc.stderr and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("command", ["sweep", "margin"])
+def test_cli_rejects_bad_replicates_and_pass_rate_before_any_trial(tmp_path, command):
+    text = SWEEP.replace("seed = 7", "seed = 7\nreplicates = 0")
+    for bad_text, key in (
+        (text, "replicates"),
+        (SWEEP.replace("[montecarlo]\n", "[margin]\npass_rate = 2\n[montecarlo]\n"), "margin.pass_rate"),
+    ):
+        bad = write(tmp_path, bad_text)
+        proc = subprocess.run(
+            [sys.executable, "-m", "nlmpc_mj.cli", command, str(bad), "--out", str(tmp_path / "out")],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert proc.returncode == 2 and proc.stderr.startswith(f"error: {bad}: {key}: "), proc.stderr
+        assert len(proc.stderr.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
