@@ -61,9 +61,23 @@ class ControllerConfig:
     w_bounds: tuple[float, float] = field(
         default=(-3.0, 3.0), metadata=doc("Turn rate bounds in [rad/s].", interval=True)
     )
-    du_max: tuple[float, float] | None = field(
+    du_max: tuple[float, float] | Literal["robot"] | None = field(
         default=None,
-        metadata=doc("Input-rate bounds |du| per sample, [m/s, rad/s]; none if absent.", positive=True),
+        metadata=doc(
+            "Input-rate bounds |du(k+l)| per sample, [m/s, rad/s]; none if absent. 'robot': what the robot's "
+            "nominal torque, inertia and grip allow in one sample of dt (nlmpc_mj.robot.limits; "
+            "docs/robot_limits.md), resolved to numbers at load time, the same on either plant.",
+            positive=True,
+        ),
+    )
+    lateral_accel_max: float | Literal["robot"] | None = field(
+        default=None,
+        metadata=doc(
+            "Bound on |u w| in [m/s^2] (the centripetal acceleration) for every predicted input u(k+1) .. "
+            "u(k+m); none if absent. 'robot': a share of the robot's lateral grip (nlmpc_mj.robot.limits), "
+            "resolved to a number at load time. The linearised MPC imposes it linearised at u(k).",
+            positive=True,
+        ),
     )
     position_box: tuple[float, float, float, float] | None = field(
         default=None,
@@ -78,7 +92,10 @@ class ControllerConfig:
     )
     qp_solver: QpSolverName = field(
         default="daqp",
-        metadata=doc("QP solver of sqp and rti: daqp (dual active set, dense) or qrqp (CasADi's active set)."),
+        metadata=doc(
+            "QP solver of sqp and rti, and of the linearised MPC: daqp (dual active set, dense) or qrqp "
+            "(CasADi's active set). Default: daqp; for type linearised, qrqp (with 2000 iterations)."
+        ),
     )
     qp_retry: bool = field(
         default=True,

@@ -17,6 +17,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from nlmpc_mj import robot
 from nlmpc_mj.config import (
     REFERENCE_TYPES,
     ControllerConfig,
@@ -86,6 +87,8 @@ def apply_override(raw: dict[str, Any], item: str) -> None:
 def config_from_dict(raw: dict[str, Any], source: str) -> ExperimentConfig:
     """Build and cross-check an :class:`ExperimentConfig` from a parsed TOML dict."""
     raw = dict(raw)
+    given = raw.get("controller", {})
+    qp_solver_given = isinstance(given, dict) and "qp_solver" in given
     nested: dict[str, Any] = {}
     for name, cls in _NESTED.items():
         nested[name] = _build(cls, _table(raw.pop(name, {}), name, source), name, source)
@@ -96,6 +99,9 @@ def config_from_dict(raw: dict[str, Any], source: str) -> ExperimentConfig:
     nested["reference"] = _build(REFERENCE_TYPES[ref_type], ref_raw, "reference", source)
     top = _build(ExperimentConfig, raw, "", source, skip=set(nested))
     cfg = dataclasses.replace(top, **nested)
+    if cfg.controller.type == "linearised" and not qp_solver_given:
+        # The linearised MPC's solver before it honoured qp_solver; daqp stays the NLMPC's default.
+        cfg = dataclasses.replace(cfg, controller=dataclasses.replace(cfg.controller, qp_solver="qrqp"))
     return _resolve(cfg, source)
 
 
@@ -129,13 +135,20 @@ def _convert(value: Any, hint: Any, meta: Any, key: str, source: str) -> Any:
         members = [a for a in args if a is not type(None)]
         if len(members) == 1:
             return _convert(value, members[0], meta, key, source)
-        problems = []
+        problems = {}
         for member in members:
             try:
                 return _convert(value, member, meta, key, source)
             except ConfigError as exc:
-                problems.append(exc.problem)
-        fail(" or ".join(problems))
+                problems[member] = exc.problem
+        # Report the problem of the member the value looks like, and name the other forms.
+        alike = [m for m in members if _same_kind(value, m)]
+        if not alike:
+            fail(f"expected {' or '.join(_describe(m) for m in members)}, got {value!r}")
+        if typing.get_origin(alike[0]) is Literal:
+            fail(f"{value!r} is not valid; valid: {' or '.join(_describe(m) for m in members)}")
+        others = [_describe(m) for m in members if m is not alike[0]]
+        fail(f"{problems[alike[0]]} (or {' or '.join(others)})")
     if dataclasses.is_dataclass(hint):
         return _build(hint, _table(value, key, source), key, source)
     if "matrix" in meta:
@@ -176,6 +189,30 @@ def _convert(value: Any, hint: Any, meta: Any, key: str, source: str) -> Any:
             fail(f"lower bound must be below upper bound, got {list(numbers)}")
         return numbers
     raise TypeError(f"no converter for {hint}")  # pragma: no cover - a programming error
+
+
+def _same_kind(value: Any, hint: Any) -> bool:
+    """Whether a TOML value has the shape a type expects (a list for a tuple, a string for a Literal...)."""
+    origin = typing.get_origin(hint)
+    if origin is Literal:
+        return all(isinstance(a, type(value)) for a in typing.get_args(hint))
+    if origin is tuple:
+        return isinstance(value, list)
+    if hint in (int, float):
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    if dataclasses.is_dataclass(hint):
+        return isinstance(value, dict)
+    return isinstance(hint, type) and isinstance(value, hint)
+
+
+def _describe(hint: Any) -> str:
+    """A type as a user writes it in TOML, for error messages."""
+    origin = typing.get_origin(hint)
+    if origin is Literal:
+        return " or ".join(repr(a) for a in typing.get_args(hint))
+    if origin is tuple:
+        return f"a list of {len(typing.get_args(hint))} numbers"
+    return {float: "a number", int: "an integer", bool: "true or false", str: "a string"}.get(hint, "a table")
 
 
 def _number(value: Any, fail) -> float:
@@ -257,6 +294,7 @@ def _resolve(cfg: ExperimentConfig, source: str) -> ExperimentConfig:
             "plant.timestep",
             f"duration / timestep must be <= {MAX_PLANT_STEPS:.0e} steps, got {cfg.plant.timestep}",
         )
+    ctrl = _resolve_robot_limits(ctrl, source)
     if (ctrl.prediction_horizon - 1) * math.log10(ctrl.weight_growth) > 300:
         raise ConfigError(source, "controller.weight_growth", "weight_growth^(p-1) overflows; use a smaller value")
     _check_mismatch(cfg, ctrl.dt, source)
@@ -266,6 +304,40 @@ def _resolve(cfg: ExperimentConfig, source: str) -> ExperimentConfig:
         )
     _check_reference(cfg, ctrl.prediction_horizon * ctrl.dt, source)
     return dataclasses.replace(cfg, controller=ctrl)
+
+
+def _resolve_robot_limits(ctrl: ControllerConfig, source: str) -> ControllerConfig:
+    """du_max and lateral_accel_max given as "robot": the nominal robot's limits as numbers (at ctrl.dt).
+
+    They are the robot's, not the plant's: the same numbers on the kinematic and the MuJoCo plant, and
+    whatever the mismatch, so that a controller config means the same controller on both.
+    """
+    if ctrl.lateral_accel_max is not None and not ctrl.is_mpc:
+        raise ConfigError(
+            source, "controller.lateral_accel_max", f"needs an MPC (nlmpc or linearised), not {ctrl.type}"
+        )
+    wanted = [key for key in ("du_max", "lateral_accel_max") if getattr(ctrl, key) == "robot"]
+    if not wanted:
+        return ctrl
+    try:
+        limits = robot.limits()
+    except robot.RobotLimitsError as exc:
+        raise ConfigError(source, f"controller.{wanted[0]}", f"'robot' is not available: {exc}; give numbers") from None
+    values: dict[str, Any] = {}
+    if ctrl.du_max == "robot":
+        du_max = limits.du_max(ctrl.dt)
+        if min(du_max) <= 0:
+            raise ConfigError(
+                source,
+                "controller.du_max",
+                f"'robot' allows no input change in a sample of {ctrl.dt} s (the wheels' velocity loop needs "
+                f"{limits.settling_time:.3g} s to settle); use a "
+                "longer dt or numbers",
+            )
+        values["du_max"] = du_max
+    if ctrl.lateral_accel_max == "robot":
+        values["lateral_accel_max"] = limits.lateral_accel_max
+    return dataclasses.replace(ctrl, **values)
 
 
 def _check_mismatch(cfg: ExperimentConfig, dt: float, source: str) -> None:

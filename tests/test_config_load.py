@@ -1,8 +1,11 @@
 """Config loading: defaults resolved, overrides applied, every kind of bad input rejected by key."""
 
+from pathlib import Path
+
 import pytest
 
-from nlmpc_mj import ConfigError, load_config
+from nlmpc_mj import ConfigError, load_config, robot
+from nlmpc_mj.cli import main
 from nlmpc_mj.config_load import config_to_dict
 
 MINIMAL = """
@@ -98,6 +101,25 @@ def _lit(v):
         (['name="../../etc"'], "name", "must be letters"),
         (["duration=10.3"], "duration", "whole number of samples"),
         (['reference.type="velocity"', 'reference.u_r="t/0"'], "reference.u_r", "not finite"),
+        (
+            ['controller.du_max="fast"'],
+            "controller.du_max",
+            "'fast' is not valid; valid: a list of 2 numbers or 'robot'",
+        ),
+        (["controller.du_max=1.0"], "controller.du_max", "expected a list of 2 numbers or 'robot', got 1.0"),
+        (["controller.du_max=[-0.5, 1.0]"], "controller.du_max", "must be > 0, got -0.5 (or 'robot')"),
+        (['controller.du_max="robot"', "controller.dt=0.02"], "controller.du_max", "allows no input change"),
+        (["controller.lateral_accel_max=-1.0"], "controller.lateral_accel_max", "must be > 0"),
+        (["controller.lateral_accel_max=0"], "controller.lateral_accel_max", "must be > 0"),
+        (
+            ['controller.lateral_accel_max="Robot"'],
+            "controller.lateral_accel_max",
+            "'Robot' is not valid; valid: a number or 'robot'",
+        ),
+        (["controller.lateral_accel_max=[1.0]"], "controller.lateral_accel_max", "expected a number or 'robot'"),
+        (["controller.lateral_accel_max=true"], "controller.lateral_accel_max", "expected a number or 'robot'"),
+        (['controller.type="samson"', "controller.lateral_accel_max=1.0"], "controller.lateral_accel_max", "MPC"),
+        (['controller.qp_solver="osqp"'], "controller.qp_solver", "valid: daqp, qrqp"),
     ],
 )
 def test_bad_values_name_the_key_and_the_problem(overrides, key, fragment):
@@ -124,3 +146,55 @@ def test_bad_expression_is_rejected_at_load_time():
     with pytest.raises(ConfigError) as info:
         load_config("x.toml", text=text)
     assert info.value.key == "reference.u_r"
+
+
+ROBOT_LIMITED = MINIMAL + 'du_max = "robot"\nlateral_accel_max = "robot"\n'
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [[], ['plant.type="mujoco"'], ['plant.type="mujoco"', "plant.mismatch.chassis_mass_scale=2.0"]],
+)
+@pytest.mark.parametrize("dt", [0.1, 0.2])
+def test_robot_limits_resolve_to_the_nominal_robots_numbers_on_either_plant(overrides, dt):
+    cfg = load_config("robot.toml", [*overrides, f"controller.dt={dt}"], text=ROBOT_LIMITED)
+    limits = robot.limits()
+    assert cfg.controller.du_max == limits.du_max(dt)
+    assert cfg.controller.lateral_accel_max == limits.lateral_accel_max
+    assert all(isinstance(v, float) for v in cfg.controller.du_max)
+    resolved = config_to_dict(cfg)["controller"]
+    assert resolved["du_max"] == list(limits.du_max(dt))  # what metrics.json records
+    assert load_config("again.toml", text=_to_toml(config_to_dict(cfg))) == cfg
+
+
+@pytest.mark.parametrize("key", ["du_max", "lateral_accel_max"])
+def test_robot_limits_of_a_robot_without_a_description_are_a_config_error(monkeypatch, key):
+    monkeypatch.setattr(robot, "DESCRIPTION", None)
+    with pytest.raises(ConfigError) as info:
+        load_config("bad.toml", [f'controller.{key}="robot"'], text=MINIMAL)
+    assert info.value.key == f"controller.{key}"
+    assert "'robot' is not available" in info.value.problem
+    assert "\n" not in info.value.one_line()
+    # Numbers need no description.
+    assert load_config(
+        "ok.toml", [f"controller.{key}=[0.5, 1.0]" if key == "du_max" else f"controller.{key}=1.0"], text=MINIMAL
+    )
+
+
+def test_unknown_robot_limits_exit_the_cli_with_one_line_and_status_2(monkeypatch, tmp_path, capsys):
+    monkeypatch.setattr(robot, "DESCRIPTION", None)
+    assert main(["run", "mujoco/fig07_feasible", "--out", str(tmp_path / "out"), "--no-rrd"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.splitlines() == [err]
+    assert err.startswith("error: ") and ": controller.du_max: 'robot' is not available" in err
+    assert Path(err.split(": ")[1]).name == "fig07_feasible.toml"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_qp_solver_defaults_daqp_for_the_nlmpc_and_qrqp_for_the_linearised_mpc():
+    assert load_config("n.toml", text=MINIMAL).controller.qp_solver == "daqp"
+    linearised = ['controller.type="linearised"']
+    assert load_config("l.toml", linearised, text=MINIMAL).controller.qp_solver == "qrqp"
+    assert (
+        load_config("l.toml", [*linearised, 'controller.qp_solver="daqp"'], text=MINIMAL).controller.qp_solver == "daqp"
+    )

@@ -51,3 +51,51 @@ def test_stabilisation_from_rest_fails_on_the_uncontrollable_linearisation(paper
     assert r.control.status()[0] == "failed:uncontrollable_linearisation"
     # With the plan used up it commands zero, stays at rest and never recovers.
     assert r.metrics["final_state"] == pytest.approx([-0.5, 0.5, 1.0])
+
+
+def test_daqp_and_qrqp_give_the_same_closed_loop_on_circle_tracking(paper_config):
+    """On fig. 10 the linearisation is controllable and the QPs are non-degenerate: one optimum.
+
+    Measured: states equal to 6e-14 m.
+    """
+    runs = {
+        qp: run_experiment(paper_config("fig10_tracking_linearised", f'controller.qp_solver="{qp}"'))
+        for qp in ("daqp", "qrqp")
+    }
+    for r in runs.values():
+        assert r.metrics["solver_failures"] == 0
+    np.testing.assert_allclose(runs["daqp"].poses, runs["qrqp"].poses, rtol=0, atol=1e-8)
+    assert runs["daqp"].config.controller.qp_solver == "daqp"
+
+
+def test_the_default_qp_solver_of_the_linearised_mpc_is_qrqp(paper_config):
+    default = run_experiment(paper_config("fig10_tracking_linearised"))
+    qrqp = run_experiment(paper_config("fig10_tracking_linearised", 'controller.qp_solver="qrqp"'))
+    assert default.config.controller.qp_solver == "qrqp"
+    np.testing.assert_array_equal(default.poses, qrqp.poses)
+
+
+@pytest.mark.parametrize("qp_solver", ["daqp", "qrqp"])
+def test_lateral_bound_is_imposed_linearised_at_the_previous_input(paper_config, qp_solver):
+    """|u w| <= a_lat to first order at u(k): u w - du dw = u0 w0 + w0 du + u0 dw is within +-a_lat.
+
+    Unbounded, fig. 10's first turn reaches |u w| = 4.2 m/s^2.
+    """
+    a_lat = 0.3
+    free = run_experiment(paper_config("fig10_tracking_linearised"))
+    bounded = run_experiment(
+        paper_config(
+            "fig10_tracking_linearised", f"controller.lateral_accel_max={a_lat}", f'controller.qp_solver="{qp_solver}"'
+        )
+    )
+    assert np.abs(np.prod(np.array(free.control.command), axis=1)).max() > 2 * a_lat
+    assert bounded.metrics["solver_failures"] == 0
+    previous = np.array(bounded.config.initial_input)
+    for record in bounded.control.records:
+        for u in record.predicted_inputs[: bounded.config.controller.m]:
+            d = u - previous
+            first_order = previous[0] * previous[1] + previous[1] * d[0] + previous[0] * d[1]
+            assert abs(first_order) <= a_lat + 1e-6
+        previous = record.predicted_inputs[0]
+    C = np.array(bounded.control.command)
+    assert np.abs(C[:, 0] * C[:, 1]).max() < np.abs(np.prod(np.array(free.control.command), axis=1)).max() / 4

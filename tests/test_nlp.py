@@ -3,6 +3,7 @@ between transcriptions and solvers."""
 
 import dataclasses
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -144,3 +145,39 @@ def test_gauss_newton_hessian_equals_2_jt_j_by_finite_differences():
     assert np.linalg.eigvalsh(hess).min() >= -1e-9
     # The cost is exactly the sum of squares the Hessian approximates.
     assert float(pb.cost(w, par)) == pytest.approx(float(r(w) @ r(w)), rel=1e-12)
+
+
+LATERAL = 0.5
+"""|u w| bound [m/s^2] of the lateral tests: fig. 7's first plan from X0 turns at up to 2.7 m/s^2."""
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "sqp"])
+@pytest.mark.parametrize("transcription", ["single_shooting", "multiple_shooting"])
+def test_lateral_acceleration_bound_holds_where_the_unbounded_plan_violates_it(solver, transcription):
+    cfg = dataclasses.replace(
+        ControllerConfig(dt=0.2, prediction_horizon=10, control_horizon=10, weight_growth=2.0),
+        transcription=transcription,
+        solver=solver,
+    )
+    free_cost, _, free_U = solve(cfg)
+    cost, X, U = solve(dataclasses.replace(cfg, lateral_accel_max=LATERAL))
+    assert np.abs(free_U[:, 0] * free_U[:, 1]).max() > 2 * LATERAL  # the case tests something
+    lateral = np.abs(U[:, 0] * U[:, 1])
+    assert lateral.max() <= LATERAL + 1e-6
+    assert lateral.max() == pytest.approx(LATERAL, abs=1e-5)  # active
+    assert cost > free_cost
+    np.testing.assert_allclose(X, unicycle.rollout(X0, U, cfg.dt), atol=1e-6)
+
+
+def test_lateral_bound_rows_are_in_g_per_input():
+    """One row u(k+l) w(k+l) per input l = 1..m, bounded by +-a_lat, after the rate rows of that input."""
+    cfg = base(du_max=(0.5, 1.0), lateral_accel_max=LATERAL)
+    pb = build_nlp(cfg)
+    m = cfg.m
+    assert pb.nlp["g"].numel() == 3 * m
+    np.testing.assert_allclose(pb.lbg.reshape(m, 3), np.tile([-0.5, -1.0, -LATERAL], (m, 1)))
+    np.testing.assert_allclose(pb.ubg.reshape(m, 3), np.tile([0.5, 1.0, LATERAL], (m, 1)))
+    U = np.random.default_rng(1).uniform(-1, 1, size=(m, 2))
+    par = parameter_vector(X0, U_PREV, np.zeros((cfg.prediction_horizon, 3)))
+    g = np.asarray(ca.Function("g", [pb.nlp["x"], pb.nlp["p"]], [pb.nlp["g"]])(pb.guess(X0, U.T), par)).ravel()
+    np.testing.assert_allclose(g.reshape(m, 3)[:, 2], U[:, 0] * U[:, 1], rtol=1e-12)

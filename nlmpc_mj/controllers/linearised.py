@@ -3,7 +3,9 @@
 At each sample the unicycle is linearised around the measured state and the last input. The
 nonlinear model (exact step) predicts the free response with the last input held; the linear model
 predicts the effect of the input changes du(k+1) .. du(k+m). The QP has the same criterion and
-constraints as the NLMPC.
+constraints as the NLMPC; the lateral-acceleration bound |u w| <= a_lat, bilinear in the inputs, is
+linearised at u(k) like the model. It is solved by ``controller.qp_solver`` (config_load makes qrqp
+the default here).
 """
 
 from __future__ import annotations
@@ -20,6 +22,20 @@ from nlmpc_mj.controllers.nlp import NU, NX, sqrt_psd
 from nlmpc_mj.controllers.plan import PlanBuffer
 from nlmpc_mj.controllers.solvers import succeeded
 from nlmpc_mj.references import Reference
+
+QP_MAX_ITER = 2000
+"""qrqp's iteration limit: the exponential weights span gamma^(p-1) = 2^19, and qrqp needs more than its
+default iterations."""
+QP_OPTIONS: dict[str, dict] = {
+    "daqp": {"error_on_fail": False},
+    "qrqp": {
+        "print_iter": False,
+        "print_header": False,
+        "print_info": False,
+        "error_on_fail": False,
+        "max_iter": QP_MAX_ITER,
+    },
+}
 
 
 def linearisation(state: np.ndarray | ca.SX, command: np.ndarray | ca.SX, dt: float):
@@ -92,6 +108,11 @@ class LinearisedMpc:
             states.append(x)
             inputs.append(u_prev + shift)
             residuals.append(np.sqrt(cfg.weight_growth ** (l - 1)) * (Lq @ (x - refs[:, l - 1])))
+            if l <= m and cfg.lateral_accel_max is not None:
+                # u w at u(k) + shift, to first order in the shift (a QP takes linear constraints only).
+                g.append(u_prev[0] * u_prev[1] + u_prev[1] * shift[0] + u_prev[0] * shift[1])
+                lbg.append(-cfg.lateral_accel_max)
+                ubg.append(cfg.lateral_accel_max)
             if cfg.position_box is not None:
                 g.append(x[:2])
                 lbg += [cfg.position_box[0], cfg.position_box[2]]
@@ -105,15 +126,7 @@ class LinearisedMpc:
             lbg += [0.0] * NX
             ubg += [0.0] * NX
         qp = {"x": ca.vec(du), "p": params, "f": ca.sumsqr(ca.vertcat(*residuals)), "g": ca.vertcat(*g)}
-        # The exponential weights span gamma^(p-1) = 2^19: qrqp needs more than its default iterations.
-        opts = {
-            "print_iter": False,
-            "print_header": False,
-            "print_info": False,
-            "error_on_fail": False,
-            "max_iter": 2000,
-        }
-        self.solver = ca.qpsol("linearised", "qrqp", qp, opts)
+        self.solver = ca.qpsol("linearised", cfg.qp_solver, qp, dict(QP_OPTIONS[cfg.qp_solver]))
         self.lbg, self.ubg = np.array(lbg), np.array(ubg)
         rate = np.inf * np.ones(NU) if cfg.du_max is None else np.array(cfg.du_max)
         self.lbx, self.ubx = np.tile(-rate, m), np.tile(rate, m)

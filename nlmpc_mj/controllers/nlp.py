@@ -3,6 +3,10 @@
 Decision variables: single shooting holds u(k+1) .. u(k+m); multiple shooting holds them
 interleaved stage by stage with the predicted states x(k+1) .. x(k+p). Parameters: the measured
 state x(k), the previous input u(k), and the reference poses r(k+1) .. r(k+p).
+
+Constraints g, in this order: multiple shooting's dynamics (or single shooting's position box) per
+stage; per input l = 1..m the rate bound du(k+l) and the lateral-acceleration bound |u w| <= a_lat;
+the terminal constraint.
 """
 
 from __future__ import annotations
@@ -101,6 +105,12 @@ def build_nlp(cfg: ControllerConfig) -> NlpProblem:
             g.append(du)
             lbg += [-cfg.du_max[0], -cfg.du_max[1]]
             ubg += [cfg.du_max[0], cfg.du_max[1]]
+        if cfg.lateral_accel_max is not None:
+            # Nonlinear, so in g: sqpmethod linearises it each iteration (the Gauss-Newton Hessian leaves
+            # out its curvature); inputs after k+m repeat u(k+m) and need no row of their own.
+            g.append(U[0, l] * U[1, l])
+            lbg.append(-cfg.lateral_accel_max)
+            ubg.append(cfg.lateral_accel_max)
         prev = U[:, l]
     if cfg.terminal_constraint:
         g.append(e_term)
