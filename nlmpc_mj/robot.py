@@ -24,7 +24,7 @@ WHEEL_MASS = 0.1
 WHEEL_KV = 0.1
 """Velocity-actuator gain in [N m s/rad]: wheel-speed time constant about 11 ms with the robot's inertia."""
 WHEEL_TORQUE_LIMIT = 0.15
-"""Actuator force range in [N m], below the friction limit mu N r = 0.19 N m per wheel (65% of the weight)."""
+"""Actuator force range in [N m], below the static friction limit mu N r = 0.20 N m per wheel (69% of the weight)."""
 WHEEL_SPEED_LIMIT = 70.0
 """Actuator ctrlrange in [rad/s]: |u| = 2 with |w| = 3 needs (2 + 3 * 0.075) / 0.035 = 63.6 rad/s."""
 CASTOR_OFFSET = 0.1

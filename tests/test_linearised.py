@@ -54,10 +54,8 @@ def test_stabilisation_from_rest_fails_on_the_uncontrollable_linearisation(paper
 
 
 def test_daqp_and_qrqp_give_the_same_closed_loop_on_circle_tracking(paper_config):
-    """On fig. 10 the linearisation is controllable and the QPs are non-degenerate: one optimum.
-
-    Measured: states equal to 6e-14 m.
-    """
+    """On fig. 10 the linearisation is controllable and the QPs are non-degenerate: one optimum, so the
+    two solvers' closed loops agree to rounding (bound 1e-8 m)."""
     runs = {
         qp: run_experiment(paper_config("fig10_tracking_linearised", f'controller.qp_solver="{qp}"'))
         for qp in ("daqp", "qrqp")
@@ -77,10 +75,8 @@ def test_the_default_qp_solver_of_the_linearised_mpc_is_qrqp(paper_config):
 
 @pytest.mark.parametrize("qp_solver", ["daqp", "qrqp"])
 def test_lateral_bound_is_imposed_linearised_at_the_previous_input(paper_config, qp_solver):
-    """|u w| <= a_lat to first order at u(k): u w - du dw = u0 w0 + w0 du + u0 dw is within +-a_lat.
-
-    Unbounded, fig. 10's first turn reaches |u w| = 4.2 m/s^2.
-    """
+    """|u w| <= a_lat to first order at u(k): u w - du dw = u0 w0 + w0 du + u0 dw is within +-a_lat, where
+    fig. 10's unbounded first turn exceeds twice a_lat."""
     a_lat = 0.3
     free = run_experiment(paper_config("fig10_tracking_linearised"))
     bounded = run_experiment(

@@ -148,7 +148,7 @@ def test_gauss_newton_hessian_equals_2_jt_j_by_finite_differences():
 
 
 LATERAL = 0.5
-"""|u w| bound [m/s^2] of the lateral tests: fig. 7's first plan from X0 turns at up to 2.7 m/s^2."""
+"""|u w| bound [m/s^2] of the lateral tests: fig. 7's unbounded first plan from X0 exceeds twice this."""
 
 
 @pytest.mark.parametrize("solver", ["ipopt", "sqp"])
