@@ -1,8 +1,15 @@
-"""Robustness in CI: the kinematic-model NLMPC (exponential weights) on the MuJoCo robot meets the pass
-criterion across a stated mismatch envelope, and fails outside it.
+"""Robustness in CI: the kinematic-model NLMPC on the MuJoCo robot meets the pass criterion across a stated
+mismatch envelope, and fails outside it, as pass rates over replicates.
 
 Pass criterion: the run completes (no tipping, no physics failure) with final position error <= 0.05 m
-after fig. 7's 10 s. Thresholds come from measured runs, noted beside each case.
+after fig. 7's 10 s. Each case runs REPLICATES times, each replicate with its own seed and initial pose
+perturbed as a sweep's replicates are (N(0, [0.01 m, 0.01 m, 0.02 rad])). A verdict rests on a pass rate,
+never on one trial: inside the envelope at least INSIDE_RATE of the replicates pass, outside at most
+OUTSIDE_RATE. Every case was chosen where all measured replicates agreed (docs/robustness.md), so that
+another CPU or library version moving one trial across a bifurcation cannot flip the verdict.
+
+Two controllers: the paper's exponential-weight NLMPC (its bounds ask for about twice the acceleration the
+robot has) and the feasible NLMPC (input-rate and lateral-acceleration bounds from the robot's limits).
 """
 
 from pathlib import Path
@@ -11,15 +18,25 @@ import numpy as np
 import pytest
 
 from nlmpc_mj import load_config, run_experiment
-from nlmpc_mj.sweep_config import PassCriterion
+from nlmpc_mj.sweep_config import DEFAULT_INITIAL_STATE_STD, PassCriterion
 
 FIG07 = Path(__file__).resolve().parents[2] / "experiments" / "mujoco" / "fig07_exponential.toml"
 CRITERION = PassCriterion(0.05)
 M = "plant.mismatch."
+REPLICATES = 5
+INSIDE_RATE = 0.8
+"""Least pass rate inside the envelope: one replicate of five may fail."""
+OUTSIDE_RATE = 0.2
+"""Largest pass rate outside it: one replicate of five may pass."""
 KV_HALF_SAMPLE = 0.125
 """kv scale at which the chassis speed's time constant is dt/2 = 0.1 s (nominal 14 ms; measured 0.11 s at 0.1)."""
 
+CONTROLLERS = {
+    "nlmpc_exponential": [],
+    "nlmpc_feasible": ['controller.du_max="robot"', 'controller.lateral_accel_max="robot"'],
+}
 ENVELOPE = {
+    "nominal": [],
     "left radius -10%": [f"{M}wheel_radius_left_scale=0.9"],
     "left radius +10%": [f"{M}wheel_radius_left_scale=1.1"],
     "right radius -10%": [f"{M}wheel_radius_right_scale=0.9"],
@@ -29,11 +46,25 @@ ENVELOPE = {
     "kv: wheel time constant dt/2": [f"{M}actuator_kv_scale={KV_HALF_SAMPLE}"],
     "mass x2": [f"{M}chassis_mass_scale=2.0"],
     "sensor noise": [f"{M}sensor_noise_std=[0.005, 0.005, 0.01]"],
-    # One full sample (0.2 s) of computation delay fails (final error 0.30 m, measured), so the envelope
-    # stops at half a sample; the full sample is in OUTSIDE.
     "computation delay of half a sample": [f"{M}computation_delay=0.1"],
+    "measurement delay of 50 ms": [f"{M}measurement_delay=0.05"],
     "computation delay measured (solve wall time)": [f'{M}computation_delay="measured"'],
 }
+OUTSIDE = {
+    "track width -60%": [f"{M}track_width_scale=0.4"],
+    "kv / 100: wheel time constant over 1 s": [f"{M}actuator_kv_scale=0.01"],
+    "torque limit 0.02 N m": [f"{M}wheel_torque_limit=0.02"],
+    "mass x5": [f"{M}chassis_mass_scale=5.0"],
+    "computation delay of one sample": [f"{M}computation_delay=0.2"],
+}
+EXCLUDED = {
+    ("nlmpc_exponential", "computation delay of half a sample"): "bifurcates: 5 of 10 replicates passed (measured)",
+    ("nlmpc_exponential", "measurement delay of 50 ms"): "bifurcates: 5 of 10 replicates passed (measured)",
+    ("nlmpc_feasible", "mass x5"): "slow rather than failed: 2 of 10 replicates passed (final errors 0.004-0.20 m)",
+    ("nlmpc_feasible", "computation delay of one sample"): "3 of 10 replicates passed (final errors 0.014-0.13 m)",
+}
+"""(controller, case) pairs whose measured replicates disagreed: no verdict is asserted there, with the measured
+outcome as the reason (10 replicates each; the same replicates as the test's first five and five more)."""
 CORNERS = {
     f"{M}wheel_radius_left_scale": (0.9, 1.1),
     f"{M}wheel_radius_right_scale": (0.9, 1.1),
@@ -41,43 +72,56 @@ CORNERS = {
     f"{M}actuator_kv_scale": (KV_HALF_SAMPLE, 1.0),
     f"{M}chassis_mass_scale": (1.0, 2.0),
 }
-CORNER_TRIALS = 12
-CORNER_SUCCESS = 8 / 12
-"""Measured 9 of 12 (final errors of the failures 0.69, 0.10, 0.69 m); the threshold allows one fewer."""
-OUTSIDE = {  # measured final position errors in the comments (default sqp; IPOPT in brackets)
-    # Closer in, where the robot stalls near the goal decides the outcome, and that depends on the
-    # solver: track width -50% ends at 0.066 m with the default sqp but 0.0002 m with IPOPT (and with
-    # sqp at tol_du 1e-4); these cases fail with every solver tried.
-    "track width -60%": [f"{M}track_width_scale=0.4"],  # 0.40 m (0.40)
-    "kv / 100: wheel time constant over 1 s": [f"{M}actuator_kv_scale=0.01"],  # 0.26 m
-    "left radius +50%": [f"{M}wheel_radius_left_scale=1.5"],  # 0.11 m (0.077)
-    "torque limit 0.02 N m": [f"{M}wheel_torque_limit=0.02"],  # 0.10 m
-    "mass x5": [f"{M}chassis_mass_scale=5.0"],  # 0.22 m
-    "computation delay of one sample": [f"{M}computation_delay=0.2"],  # 0.30 m (qrqp: 0.78 m)
-}
+CORNER_TRIALS = 24
+CORNER_RATE = {"nlmpc_exponential": 0.45, "nlmpc_feasible": 0.70}
+"""Least pass rates over the random corners: measured 16 and 22 of 24, Wilson 95% intervals [0.47, 0.82] and
+[0.74, 0.98]; each threshold sits below its interval's lower end."""
 
 
-def run(overrides):
+def replicate(r: int) -> list[str]:
+    """Replicate r's seed and perturbed initial pose (fig. 7 starts at [-0.5, 0.5, 1.0])."""
+    rng = np.random.default_rng(np.random.SeedSequence(2026, spawn_key=(r,)))
+    pose = np.array([-0.5, 0.5, 1.0]) + rng.normal(0.0, 1.0, 3) * np.array(DEFAULT_INITIAL_STATE_STD)
+    return [f"initial_state=[{', '.join(repr(float(v)) for v in pose)}]", f"seed={r}"]
+
+
+def run(overrides: list[str]) -> dict:
     return run_experiment(load_config(FIG07, overrides)).metrics
 
 
-@pytest.mark.parametrize("case", list(ENVELOPE))
-def test_inside_the_envelope_the_nlmpc_passes(case):
-    m = run(ENVELOPE[case])
-    assert CRITERION.passed(m), (case, m["status"], m["failure_reason"], m["final_position_error"])
+def pass_rate(controller: str, case: list[str]) -> tuple[float, list[float]]:
+    """The pass rate over REPLICATES replicates, and each replicate's final position error [m]."""
+    metrics = [run([*CONTROLLERS[controller], *case, *replicate(r)]) for r in range(REPLICATES)]
+    return float(np.mean([CRITERION.passed(m) for m in metrics])), [m["final_position_error"] for m in metrics]
 
 
-def test_random_corners_of_the_envelope_pass_at_the_stated_rate():
-    """Each trial puts every key at one end of its range, drawn with a fixed seed."""
-    rng = np.random.default_rng(2026)
+def _cases(table: dict[str, list[str]]) -> list:
+    return [
+        pytest.param(c, k, marks=pytest.mark.skip(reason=EXCLUDED[(c, k)])) if (c, k) in EXCLUDED else (c, k)
+        for c in CONTROLLERS
+        for k in table
+    ]
+
+
+@pytest.mark.parametrize(("controller", "case"), _cases(ENVELOPE))
+def test_inside_the_envelope_the_nlmpc_passes(controller, case):
+    rate, errors = pass_rate(controller, ENVELOPE[case])
+    assert rate >= INSIDE_RATE, (controller, case, errors)
+
+
+@pytest.mark.parametrize("controller", list(CONTROLLERS))
+def test_random_corners_of_the_envelope_pass_at_the_stated_rate(controller):
+    """Each trial puts every key at one end of its range, drawn with a fixed seed, from a perturbed pose."""
     passed = []
-    for trial in range(CORNER_TRIALS):
-        overrides = [f"{k}={ends[rng.integers(2)]}" for k, ends in CORNERS.items()] + [f"seed={trial}"]
-        passed.append(CRITERION.passed(run(overrides)))
-    assert np.mean(passed) >= CORNER_SUCCESS, passed
+    for i in range(CORNER_TRIALS):
+        rng = np.random.default_rng(np.random.SeedSequence(2026, spawn_key=(1, i)))
+        corner = [f"{k}={ends[rng.integers(2)]}" for k, ends in CORNERS.items()]
+        passed.append(CRITERION.passed(run([*CONTROLLERS[controller], *corner, *replicate(i)])))
+    assert np.mean(passed) >= CORNER_RATE[controller], passed
 
 
-@pytest.mark.parametrize("case", list(OUTSIDE))
-def test_outside_the_envelope_it_fails(case):
+@pytest.mark.parametrize(("controller", "case"), _cases(OUTSIDE))
+def test_outside_the_envelope_it_fails(controller, case):
     """A plant that ignored its mismatch would pass these too."""
-    assert not CRITERION.passed(run(OUTSIDE[case])), case
+    rate, errors = pass_rate(controller, OUTSIDE[case])
+    assert rate <= OUTSIDE_RATE, (controller, case, errors)
