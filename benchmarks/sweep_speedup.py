@@ -1,48 +1,170 @@
 """Sweep throughput: a 200-trial Monte Carlo (10 s trials, MuJoCo, no recordings) on 1 and 2 workers.
 
-Run: python benchmarks/sweep_speedup.py [--trials N]
+Run: python benchmarks/sweep_speedup.py [--trials N] [--json FILE]
 
-Uses experiments/robustness/montecarlo.toml with the NLMPC (exponential weights) only. Prints the
-wall time of each worker count, the speed-up, and trials per second. Worker start-up (spawned
+Uses experiments/robustness/montecarlo.toml with the NLMPC (exponential weights) only, one replicate
+per draw and no initial-pose perturbation (whatever the file asks), so that figures stay comparable
+across versions of the file. Prints, for
+each worker count, the wall time, trials per second, and the physics bound measured in the same run:
+``workers / (5,000 x the time of one bare step)``, a step timed on the nominal scene (fig. 7's plant,
+its command held at [0.5 m/s, 0.5 rad/s]) with a plain mj_step loop and with one mujoco.rollout call
+of 5,000 steps, the faster of the two, before and after the sweeps. Worker start-up (spawned
 processes importing CasADi and MuJoCo) is included, as a user would see it.
+
+The per-trial split comes from the first ``--split-trials`` trials of the same sweep run in this
+process: load_config, then run_experiment, whose metrics' ``time_split`` divides the closed loop into
+physics (of which MuJoCo's own stepping), solver and other; the rest of run_experiment is building the
+controller and the plant and computing the metrics. What a sweep spends per trial beyond that (core
+seconds per trial minus the in-process total) is process start-up, task hand-off and results.csv.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
+import statistics
 import tempfile
 import time
 from pathlib import Path
 
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from nlmpc_mj import load_config, run_experiment
+from nlmpc_mj.plants.mujoco_plant import MujocoPlant
 from nlmpc_mj.sweep import executor, read_results, run_sweep
 from nlmpc_mj.sweep_config import load_sweep, trials
 
-SWEEP = Path(__file__).resolve().parent.parent / "experiments" / "robustness" / "montecarlo.toml"
+ROOT = Path(__file__).resolve().parent.parent
+SWEEP = ROOT / "experiments" / "robustness" / "montecarlo.toml"
+NOMINAL = ROOT / "experiments" / "mujoco" / "fig07_exponential.toml"
+STEPS = 5000
+"""Physics steps of one 10 s trial (2 ms timestep)."""
+_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+def bare_step_times(repeats: int) -> dict[str, list[float]]:
+    """Seconds per physics step of the nominal scene: a Python loop of mj_step, and one rollout call."""
+    out: dict[str, list[float]] = {"mj_step": [], "rollout": []}
+    for _ in range(repeats):
+        plant = MujocoPlant(load_config(NOMINAL))
+        plant.apply(np.array([0.5, 0.5]))
+        m, d = plant.model, plant.data
+        start = time.perf_counter()
+        for _ in range(STEPS):
+            mujoco.mj_step(m, d)
+        out["mj_step"].append((time.perf_counter() - start) / STEPS)
+        plant = MujocoPlant(load_config(NOMINAL))
+        plant.apply(np.array([0.5, 0.5]))
+        m, d = plant.model, plant.data
+        state = np.empty((1, mujoco.mj_stateSize(m, _SPEC)))
+        mujoco.mj_getState(m, d, state[0], _SPEC)
+        control = np.tile(d.ctrl, (1, STEPS, 1))
+        states = np.empty((1, STEPS, state.shape[1]))
+        with rollout.Rollout(nthread=0) as runner:
+            start = time.perf_counter()
+            runner.rollout(m, d, state, control, state=states, nstep=STEPS, initial_warmstart=d.qacc_warmstart[None])
+            out["rollout"].append((time.perf_counter() - start) / STEPS)
+    return out
+
+
+def in_process_split(sweep, todo) -> dict[str, float]:
+    """Median milliseconds per trial of each part, over ``todo`` run one after another in this process."""
+    parts: dict[str, list[float]] = {}
+    run_experiment(load_config(str(sweep.base), todo[0].overrides(sweep)))  # imports, compile cache, plugins
+    for trial in todo:
+        start = time.perf_counter()
+        cfg = load_config(str(sweep.base), trial.overrides(sweep))
+        loaded = time.perf_counter()
+        metrics = run_experiment(cfg).metrics
+        done = time.perf_counter()
+        split = metrics.get("time_split") or {}
+        row = {
+            "load_config": loaded - start,
+            "build_and_metrics": (done - loaded) - metrics["wall_time"],
+            "loop": metrics["wall_time"],
+            **{f"loop_{k}": v for k, v in split.items()},
+            "total": done - start,
+        }
+        for key, value in row.items():
+            parts.setdefault(key, []).append(1e3 * value)
+    return {key: statistics.median(values) for key, values in parts.items()}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trials", type=int, default=200)
+    parser.add_argument("--split-trials", type=int, default=20, help="trials run in-process for the split")
+    parser.add_argument("--bound-repeats", type=int, default=5, help="bare-physics timings before and after")
+    parser.add_argument("--json", type=Path, help="write every figure to this file")
     args = parser.parse_args()
     sweep = load_sweep(SWEEP)
-    sweep = dataclasses.replace(sweep, controllers={"nlmpc_exponential": {}}, montecarlo_trials=args.trials)
+    sweep = dataclasses.replace(
+        sweep, controllers={"nlmpc_exponential": {}}, montecarlo_trials=args.trials, replicates=1, replicate=None
+    )
     todo = trials(sweep)
-    walls = {}
+    steps = bare_step_times(args.bound_repeats)
+    report: dict = {"trials": len(todo), "steps_per_trial": STEPS, "workers": {}}
     with tempfile.TemporaryDirectory() as tmp:
         for workers in (1, 2):
             results = Path(tmp) / f"results{workers}.csv"
             start = time.perf_counter()
             with executor(workers) as pool:
                 run_sweep(sweep, todo, pool, results, "none")
-            walls[workers] = time.perf_counter() - start
+            wall = time.perf_counter() - start
             rows = read_results(results)
-            passed = sum(1 for r in rows if r["passed"] is True)
-            print(
-                f"{workers} worker(s): {walls[workers]:6.1f} s for {len(rows)} trials "
-                f"({len(rows) / walls[workers]:.2f} trials/s), {passed} passed"
-            )
-    print(f"speed-up 2 vs 1 workers: {walls[1] / walls[2]:.2f}x (target >= 1.8x)")
+            report["workers"][workers] = {
+                "wall_s": wall,
+                "trials_per_s": len(rows) / wall,
+                "core_ms_per_trial": 1e3 * workers * wall / len(rows),
+                "passed": sum(1 for r in rows if r["passed"] is True),
+                "completed": len(rows),
+            }
+    for key, values in bare_step_times(args.bound_repeats).items():
+        steps[key] += values
+    split = in_process_split(sweep, todo[: args.split_trials])
+    step = min(statistics.median(v) for v in steps.values())
+    report["bare_step_us"] = {k: 1e6 * statistics.median(v) for k, v in steps.items()}
+    report["bare_step_us_all"] = {k: [1e6 * x for x in v] for k, v in steps.items()}
+    report["split_ms"] = split
+    print(
+        f"bare physics of the nominal scene: mj_step {report['bare_step_us']['mj_step']:.2f} us, rollout "
+        f"{report['bare_step_us']['rollout']:.2f} us per step (medians of {len(steps['mj_step'])}); "
+        f"a trial's {STEPS} steps: {1e3 * STEPS * step:.1f} ms"
+    )
+    for workers, w in report["workers"].items():
+        w["physics_bound_trials_per_s"] = workers / (STEPS * step)
+        w["ratio_to_bound"] = w["trials_per_s"] / w["physics_bound_trials_per_s"]
+        print(
+            f"{workers} worker(s): {w['wall_s']:6.2f} s for {w['completed']} trials ({w['trials_per_s']:.2f} trials/s, "
+            f"{w['passed']} passed); physics bound {w['physics_bound_trials_per_s']:.1f} trials/s, "
+            f"ratio {w['ratio_to_bound']:.2f}; {w['core_ms_per_trial']:.1f} core-ms per trial"
+        )
+    speedup = report["workers"][1]["wall_s"] / report["workers"][2]["wall_s"]
+    report["speedup_2_vs_1"] = speedup
+    print(f"speed-up 2 vs 1 workers: {speedup:.2f}x")
+    s = split
+    print(
+        f"per trial, in-process medians of {min(args.split_trials, len(todo))} trials [ms]: "
+        f"total {s['total']:.1f} = load_config {s['load_config']:.1f} + build and metrics "
+        f"{s['build_and_metrics']:.1f} + closed loop {s['loop']:.1f}"
+    )
+    if "loop_physics" in s:  # time_split in the metrics
+        stepping = s.get("loop_physics_step", float("nan"))
+        print(
+            f"  closed loop: physics {s['loop_physics']:.1f} (MuJoCo stepping {stepping:.1f}, plant bookkeeping "
+            f"{s['loop_physics'] - stepping:.1f}), solver {s['loop_solver']:.1f}, other {s['loop_other']:.1f}"
+        )
+    for workers, w in report["workers"].items():
+        w["outside_trials_ms"] = w["core_ms_per_trial"] - s["total"]
+        print(
+            f"  {workers} worker(s): {w['core_ms_per_trial']:.1f} core-ms per trial, of which "
+            f"{w['outside_trials_ms']:.1f} outside the trials (start-up, hand-off, results.csv)"
+        )
+    if args.json:
+        args.json.write_text(json.dumps(report, indent=2) + "\n")
 
 
 if __name__ == "__main__":

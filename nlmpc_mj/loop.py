@@ -48,6 +48,11 @@ def simulate(
 
     The controller samples every ``cfg.control_dt`` and its input is held in between; the plant
     reports poses at its own timestep, which the metrics integrate.
+
+    The metrics' ``time_split`` divides the run's wall time [s] into "physics" (the plant's apply and
+    advance, with its per-step state copies and statistics), "solver" (``controller.compute``) and
+    "other" (measuring, logging, bookkeeping); for a plant that reports it (``step_time``),
+    "physics_step" is the part of "physics" spent inside the simulator's own stepping.
     """
     h = plant.timestep
     every = round(cfg.control_dt / h)
@@ -57,6 +62,8 @@ def simulate(
     status, reason = "completed", None
     delay = cfg.plant.mismatch.computation_delay
     overruns = 0
+    physics = solver = 0.0
+    step_time = getattr(plant, "step_time", None)
     start = time.perf_counter()
     try:
         logger.begin(cfg, reference, plant)  # set-up, like building plant and controller: not timed
@@ -68,7 +75,9 @@ def simulate(
             measured = plant.measure()
             solve_start = time.perf_counter()
             command, record = controller.compute(t, measured)
-            lag = _delay_steps(delay, time.perf_counter() - solve_start, h, every)
+            solve_time = time.perf_counter() - solve_start
+            solver += solve_time
+            lag = _NO_LAG if delay == 0 else _delay_steps(delay, solve_time, h, every)
             overruns += lag.overrun
             ref = reference.state(t)
             control.t.append(t)
@@ -81,10 +90,15 @@ def simulate(
             if record is not None and not record.success:
                 logger.event(t, "warn", f"solver failure at t={t:.3f} s: {record.status}")
             # The old input holds while the new one is computed (computation delay), then the new one.
-            stepped = plant.advance(lag.steps) if lag.steps else np.empty((0, 3))
+            physics_start = time.perf_counter()
+            stepped = plant.advance(lag.steps) if lag.steps else None
             if plant.failure is None:
                 plant.apply(command)
-                stepped = np.concatenate([stepped, plant.advance(every - lag.steps)])
+                held = plant.advance(every - lag.steps)
+                stepped = held if stepped is None else np.concatenate([stepped, held])
+            elif stepped is None:
+                stepped = np.empty((0, 3))
+            physics += time.perf_counter() - physics_start
             step_times = t + h * np.arange(1, len(stepped) + 1)
             times.append(step_times)
             poses.append(stepped)
@@ -101,12 +115,16 @@ def simulate(
         logger.event(control.t[-1] if control.t else 0.0, "critical", f"run ended by an error: {reason}")
     finally:
         wall = time.perf_counter() - start
+        split = {"physics": physics, "solver": solver, "other": max(wall - physics - solver, 0.0)}
+        if step_time is not None:
+            split["physics_step"] = plant.step_time - step_time
         all_times = np.concatenate(times)
         all_poses = np.concatenate(poses)
         refs = reference.state(all_times)
         metrics = compute_metrics(cfg, control, all_times, all_poses, refs, wall)
         metrics.update(plant.metrics())
         metrics["computation_overruns"] = overruns
+        metrics["time_split"] = split
         metrics["status"] = status
         metrics["failure_reason"] = reason
         metrics["config"] = config_to_dict(cfg)
@@ -118,6 +136,9 @@ def simulate(
 class _Lag:
     steps: int
     overrun: bool
+
+
+_NO_LAG = _Lag(0, False)
 
 
 def _delay_steps(delay: float | str, compute_time: float, h: float, every: int) -> _Lag:

@@ -259,3 +259,135 @@ def test_the_rollout_hot_path_equals_stepping_with_mj_step():
         np.testing.assert_array_equal(fast.data.qpos, slow.data.qpos)
         np.testing.assert_array_equal(fast.data.qvel, slow.data.qvel)
         assert fast.data.time == slow.data.time
+
+
+def model_fields(model):
+    """Every numeric field of a compiled model (arrays, sizes, options, statistics), by name."""
+    fields = {}
+    for owner, prefix in ((model, ""), (model.opt, "opt."), (model.stat, "stat.")):
+        for name in dir(owner):
+            value = getattr(owner, name) if not name.startswith("_") else None
+            if isinstance(value, np.ndarray | int | float) and not isinstance(value, bool):
+                fields[prefix + name] = np.array(value)
+    return fields
+
+
+def differing(a, b):
+    fa, fb = model_fields(a), model_fields(b)
+    assert fa.keys() == fb.keys()
+    return {k for k in fa if fa[k].shape != fb[k].shape or not np.array_equal(fa[k], fb[k])}
+
+
+MISMATCH = {
+    "wheel_radius_left_scale": 1.1,
+    "wheel_radius_right_scale": 0.95,
+    "track_width_scale": 0.8,
+    "actuator_kv_scale": 0.3,
+    "wheel_torque_limit": 0.1,
+    "chassis_mass_scale": 2.0,
+    "com_offset": (0.01, 0.02),
+    "wheel_friction": (0.5, 0.001, 0.0001),
+    "castor_friction": (0.2, 0.01, 0.0),
+    "floor_slope": 4.0,
+    "actuation_delay": 0.013,
+}
+"""Every MjSpec and mjModel mismatch at once."""
+TEXTURES = {"ntex", "ntexdata", "nbuffer", "nnames", "nnames_map", "names_map", "signature", "mat_texid"}
+"""Fields that follow from the skybox texture (its data, and the names and addresses after it)."""
+
+
+def test_the_plant_model_is_the_scene_files_model_without_its_skybox(monkeypatch):
+    """Leaving the skybox out changes only texture fields: masses, sizes, gains, options are the same."""
+    import dataclasses
+
+    import mujoco
+
+    from nlmpc_mj.config import MismatchConfig
+    from nlmpc_mj.plants import model
+
+    mismatch = dataclasses.replace(MismatchConfig(), **MISMATCH)
+    plant_model = model.build_model(mismatch, 0.002)
+    monkeypatch.setattr(model, "scene_spec", lambda: mujoco.MjSpec.from_file(str(robot.SCENE)))
+    file_model = model.build_model(mismatch, 0.002)
+    assert file_model.ntex == plant_model.ntex + 1
+    assert {k for k in differing(plant_model, file_model) if not k.startswith(("tex_", "name_"))} <= TEXTURES
+    assert np.array_equal(plant_model.body_mass, file_model.body_mass)
+    assert np.array_equal(plant_model.geom_size, file_model.geom_size)
+    assert np.array_equal(plant_model.actuator_gainprm, file_model.actuator_gainprm)
+    nominal = model.build_model(MismatchConfig(), 0.002)
+    assert {"body_mass", "geom_size", "actuator_gainprm", "body_pos", "actuator_history", "opt.gravity"} <= differing(
+        plant_model, nominal
+    )  # the comparison sees a mismatch where there is one
+
+
+def test_the_parsed_scene_is_reused_and_every_copy_compiles_to_a_freshly_parsed_model():
+    import dataclasses
+
+    from nlmpc_mj.config import MismatchConfig
+    from nlmpc_mj.plants import model
+
+    mismatch = dataclasses.replace(MismatchConfig(), **MISMATCH)
+    model._parsed.cache_clear()
+    fresh = model.build_model(mismatch, 0.002)
+    cached = model.build_model(mismatch, 0.002)
+    assert model._parsed.cache_info().hits >= 1
+    assert differing(fresh, cached) == set()
+    assert model.build_model(MismatchConfig(), 0.002).body_mass[1] == pytest.approx(robot.CHASSIS_MASS)  # no leak
+
+
+def test_an_edited_scene_file_is_parsed_again(tmp_path):
+    import os
+    import shutil
+
+    from nlmpc_mj.plants.model import scene_spec
+
+    for name in ("scene.xml", "diffdrive.xml"):
+        shutil.copy(robot.MJCF_DIR / name, tmp_path / name)
+    assert scene_spec(tmp_path / "scene.xml").compile().body("chassis").mass[0] == pytest.approx(1.5)
+    robot_file = tmp_path / "diffdrive.xml"
+    robot_file.write_text(robot_file.read_text().replace('mass="1.5"', 'mass="2.5"'))
+    stat = robot_file.stat()
+    os.utime(robot_file, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))  # a new version, even within a tick
+    assert scene_spec(tmp_path / "scene.xml").compile().body("chassis").mass[0] == pytest.approx(2.5)
+
+
+def test_a_run_on_the_plant_model_equals_a_run_on_the_scene_files_model(monkeypatch):
+    import mujoco
+
+    from nlmpc_mj.plants import model
+
+    overrides = [f"plant.mismatch.{k}={list(v) if isinstance(v, tuple) else v}" for k, v in MISMATCH.items()]
+    cfg = load_config(MUJOCO / "fig07_exponential.toml", [*overrides, "duration=4.0"])
+    cached = run_experiment(cfg)
+    monkeypatch.setattr(model, "scene_spec", lambda: mujoco.MjSpec.from_file(str(robot.SCENE)))
+    from_file = run_experiment(cfg)
+    timing = {"wall_time", "real_time_factor", "solve_time_ms", "time_split"}
+    assert {k: v for k, v in cached.metrics.items() if k not in timing} == {
+        k: v for k, v in from_file.metrics.items() if k not in timing
+    }
+    np.testing.assert_array_equal(cached.poses, from_file.poses)
+
+
+def test_unwrap_from_is_numpys_unwrap_bit_for_bit():
+    from nlmpc_mj.plants.mujoco_plant import unwrap_from
+
+    rng = np.random.default_rng(1)
+    cases = [np.zeros(0), np.array([3.0]), np.array([-0.0, 0.0])]
+    for _ in range(300):
+        raw = np.angle(np.exp(1j * np.cumsum(rng.normal(0.0, rng.choice([0.01, 0.5, 2.0]), rng.integers(1, 120)))))
+        cases.append(raw)
+    for raw in cases:
+        for previous in (0.0, float(raw[0]) if len(raw) else 1.0, 7.5, -13.0, np.pi, -np.pi):
+            expected = np.unwrap(np.concatenate([[previous], raw]))[1:]
+            got = unwrap_from(previous, raw)
+            assert got.tobytes() == expected.tobytes()
+
+
+def test_step_time_counts_only_the_simulators_stepping():
+    p = plant()
+    assert p.step_time == 0.0
+    drive(p, 0.3, 0.5, 0.2)
+    after_rollout = p.step_time
+    assert after_rollout > 0.0
+    drive(p, 0.3, 0.5, 0.004)  # two steps: the mj_step loop
+    assert p.step_time > after_rollout

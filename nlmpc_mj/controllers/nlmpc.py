@@ -13,7 +13,7 @@ from nlmpc_mj.controllers import compiled
 from nlmpc_mj.controllers.base import SolveRecord
 from nlmpc_mj.controllers.nlp import NlpProblem, build_nlp, gauss_newton_hessian, parameter_vector
 from nlmpc_mj.controllers.plan import PlanBuffer
-from nlmpc_mj.controllers.solvers import compile_nlp, nlp_solver, solve_function, succeeded
+from nlmpc_mj.controllers.solvers import BufferedCall, compile_nlp, nlp_solver, solve_function, succeeded
 from nlmpc_mj.references import Reference
 
 
@@ -36,6 +36,7 @@ class Nlmpc:
             nlp, cfg.solver, cfg.max_iter, hess, False, cfg.qp_solver, cfg.stationarity_tol, cfg.line_search_steps
         )
         self._sample, self._layout = solve_function(pb, self.solver)
+        self._calls: dict[int, BufferedCall] = {}
         self._retry = None
         if cfg.solver != "ipopt" and cfg.qp_solver == "daqp" and cfg.qp_retry:
             # daqp returns no usable step from an infeasible QP (a linearised terminal constraint or
@@ -83,8 +84,7 @@ class Nlmpc:
     def _solve(self, sample, z: np.ndarray, state: np.ndarray) -> tuple[bool, dict, float, np.ndarray, np.ndarray]:
         """One call of a sample function: (usable, stats, cost, X (p+1, 3), U (p, 2)); never raises."""
         try:
-            out = sample(z).full().ravel()  # warm start, solve and unpack: one call into CasADi
-            stats = _stats(sample)
+            out, stats = self._evaluate(sample, z)  # warm start, solve and unpack: one call into CasADi
             w, cost, gap, X, U = self._layout.split(out)
             ok = succeeded(stats, gap, rti=self.cfg.solver == "rti") and bool(np.all(np.isfinite(w)))
             return ok, stats, cost, X, U
@@ -93,6 +93,16 @@ class Nlmpc:
             guess = pb.guess(state, self.plan.shifted().T)
             X, U = (np.asarray(v).T for v in pb.unpack(guess, z[: self._layout.n_params]))
             return False, {"return_status": f"error: {exc}".splitlines()[0]}, np.nan, X, U
+
+    def _evaluate(self, sample, z: np.ndarray) -> tuple[np.ndarray, dict]:
+        """``sample`` at ``z`` and its stats: a CasADi Function through this controller's own buffer for it
+        (:class:`BufferedCall`), any other callable (a stand-in) plainly."""
+        if not isinstance(sample, ca.Function):
+            return sample(z).full().ravel(), _stats(sample)
+        call = self._calls.get(id(sample))
+        if call is None:
+            call = self._calls[id(sample)] = BufferedCall(sample)  # holds ``sample``: its id stays unique
+        return call(z), _stats(call)
 
 
 def _prepare(cfg: ControllerConfig) -> tuple[NlpProblem, dict, ca.Function | None]:

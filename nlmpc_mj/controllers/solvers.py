@@ -160,6 +160,45 @@ class SolveLayout:
         return w, float(rest[0]), float(rest[1]), X, U
 
 
+class BufferedCall:
+    """A Function of one vector to one vector, called through a CasADi ``FunctionBuffer``.
+
+    Numpy arrays go in and out without conversion to and from DM, which cost about 50 us per call
+    from Python (more than a warm-started solve of fig. 7 computes). The output and the statistics are
+    those of a plain call; as there, :meth:`stats` describe the Function's last call (a solver nested in
+    it reports through the Function, whichever buffer called it).
+
+    Args:
+        function: A Function with one dense column input and one dense column output.
+    """
+
+    def __init__(self, function: ca.Function) -> None:
+        self.function = function
+        self._arg = np.zeros(function.size1_in(0))
+        self._res = np.zeros(function.size1_out(0))
+        self._buffer, self._eval = function.buffer()
+        self._buffer.set_arg(0, memoryview(self._arg))
+        self._buffer.set_res(0, memoryview(self._res))
+
+    def __call__(self, z: np.ndarray) -> np.ndarray:
+        """The output at ``z`` (a copy).
+
+        Raises:
+            RuntimeError: The evaluation failed (a buffer reports it by its return code, where a plain
+                call raises).
+        """
+        self._arg[:] = z
+        self._eval()
+        if self._buffer.ret():
+            name = self.function.name()
+            raise RuntimeError(f"Error in Function::call for '{name}': return code {self._buffer.ret()}")
+        return self._res.copy()
+
+    def stats(self) -> dict:
+        """The Function's statistics after its last call."""
+        return dict(self._buffer.stats())
+
+
 def solve_function(problem: NlpProblem, nlpsol: ca.Function) -> tuple[ca.Function, SolveLayout]:
     """One prebuilt Function per sample: warm start, solve, violation and unpacking in a single call.
 

@@ -2,11 +2,19 @@
 
 Geometry, masses and actuator parameters are changed through MjSpec before compiling (MuJoCo then
 recomputes everything derived from them); gravity (the floor slope) is a run-time mjModel field.
+
+The scene is parsed once per process and copied for each run. Its skybox is left out of the plant's
+model: nothing renders the plant with MuJoCo (recordings use the materials' textures only), and
+generating the skybox's 512 x 3072 gradient was nearly all of a compile. Everything else, physics
+included, is what compiling the scene file gives.
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import threading
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -15,6 +23,7 @@ from nlmpc_mj import robot
 from nlmpc_mj.config import MismatchConfig
 
 WHEELS = ("left", "right")
+_COPYING = threading.Lock()
 
 
 def wheel_radii(mismatch: MismatchConfig) -> tuple[float, float]:
@@ -25,9 +34,28 @@ def wheel_radii(mismatch: MismatchConfig) -> tuple[float, float]:
     )
 
 
+def scene_spec(path: Path = robot.SCENE) -> mujoco.MjSpec:
+    """A fresh copy of the scene's MjSpec without its skybox (parsed once per process and per version of
+    the MJCF files on disk)."""
+    files = sorted(path.parent.glob("*.xml"))
+    parsed = _parsed(str(path), tuple((str(f), f.stat().st_mtime_ns) for f in files))
+    with _COPYING:  # one spec, copied from any thread
+        return parsed.copy()
+
+
+@functools.lru_cache(maxsize=4)
+def _parsed(path: str, versions: tuple) -> mujoco.MjSpec:
+    """The parsed scene; ``versions`` (the MJCF files' modification times) only keys the cache."""
+    spec = mujoco.MjSpec.from_file(path)
+    for texture in list(spec.textures):
+        if texture.type == mujoco.mjtTexture.mjTEXTURE_SKYBOX:
+            spec.delete(texture)
+    return spec
+
+
 def build_spec(mismatch: MismatchConfig, timestep: float) -> mujoco.MjSpec:
-    """The scene's MjSpec with every geometric, inertial and actuator mismatch applied."""
-    spec = mujoco.MjSpec.from_file(str(robot.SCENE))
+    """The scene's MjSpec (:func:`scene_spec`) with every geometric, inertial and actuator mismatch applied."""
+    spec = scene_spec()
     spec.option.timestep = timestep
     for side, radius in zip(WHEELS, wheel_radii(mismatch), strict=True):
         scale = radius / robot.WHEEL_RADIUS

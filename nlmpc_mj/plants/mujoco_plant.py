@@ -7,6 +7,8 @@ the yaw unwrapped; the measured pose adds the configured delay and noise.
 
 from __future__ import annotations
 
+import time
+
 import mujoco
 import numpy as np
 from mujoco import rollout
@@ -27,15 +29,44 @@ FLUSH_ROWS = 2500
 ROLLOUT_MIN_STEPS = 10
 """Hold intervals at least this long are stepped by mujoco.rollout rather than a Python loop."""
 _FATAL = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
+_FATAL_INDEX = np.array([int(w) for w in _FATAL])
 
 
 def euler(quats: np.ndarray) -> np.ndarray:
     """Z-Y-X Euler angles [yaw, pitch, roll] in [rad] of unit quaternions [w, x, y, z], shape (N, 3)."""
-    w, x, y, z = np.moveaxis(np.atleast_2d(quats), -1, 0)
+    return np.stack(_euler_columns(quats), -1)
+
+
+def _euler_columns(quats: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`euler` as separate yaw, pitch and roll arrays."""
+    w, x, y, z = _components(quats)
     yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
     roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    return np.stack([yaw, pitch, roll], -1)
+    return yaw, pitch, roll
+
+
+def _components(quats: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """w, x, y, z of quaternions along the last axis (np.moveaxis costs more than the maths here)."""
+    q = np.atleast_2d(quats)
+    return q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+
+
+def unwrap_from(previous: float, angles: np.ndarray) -> np.ndarray:
+    """``np.unwrap(np.concatenate([[previous], angles]))[1:]``, bit for bit, without its generic overhead
+    when no jump of pi or more lies between consecutive ``angles`` (then one correction, the first
+    step's, applies to all of them)."""
+    if len(angles) > 1 and np.abs(angles[1:] - angles[:-1]).max() >= np.pi:
+        return np.unwrap(np.concatenate([[previous], angles]))[1:]
+    if not len(angles):
+        return angles.copy()
+    # np.unwrap's arithmetic for the first difference; every later correction is zero.
+    dd = np.float64(angles[0]) - np.float64(previous)
+    ddmod = np.mod(dd + np.pi, 2 * np.pi) - np.pi
+    if ddmod == -np.pi and dd > 0:
+        ddmod = np.float64(np.pi)
+    correction = np.float64(0.0) if abs(dd) < np.pi else ddmod - dd
+    return angles + correction
 
 
 def euler_from_rotations(R: np.ndarray) -> np.ndarray:
@@ -51,15 +82,12 @@ def euler_from_rotations(R: np.ndarray) -> np.ndarray:
 
 def rotations(quats: np.ndarray) -> np.ndarray:
     """Rotation matrices (N, 3, 3) of unit quaternions [w, x, y, z]."""
-    w, x, y, z = np.moveaxis(np.atleast_2d(quats), -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
+    w, x, y, z = _components(quats)
+    R = np.empty((*w.shape, 3, 3))
+    R[..., 0, 0], R[..., 0, 1], R[..., 0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    R[..., 1, 0], R[..., 1, 1], R[..., 1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    R[..., 2, 0], R[..., 2, 1], R[..., 2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return R
 
 
 def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -116,7 +144,10 @@ class MujocoPlant:
         self.sensor = Sensor(mis.sensor_noise_std, mis.measurement_delay, self.timestep, cfg.seed, self.pose())
         self._stats = {"steps": 0, "slip_sum": 0.0, "slip_max": 0.0, "max_roll": 0.0, "max_pitch": 0.0}
         self._track_sq = np.zeros(2)
-        self._state = np.empty(mujoco.mj_stateSize(self.model, _SPEC))
+        self._state = np.empty((1, mujoco.mj_stateSize(self.model, _SPEC)))
+        self._warmstart = np.empty((1, self.model.nv))
+        self.step_time = 0.0
+        """Wall time in [s] spent inside MuJoCo's stepping (rollout or mj_step), the rest of advance() aside."""
         self._rollout = rollout.Rollout(nthread=0)
         self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._pending_rows = 0
@@ -136,68 +167,74 @@ class MujocoPlant:
 
     def advance(self, steps: int) -> np.ndarray:
         m, d = self.model, self.data
-        qpos = np.empty((steps, m.nq))
-        qvel = np.empty((steps, m.nv))
-        before = [int(d.warning[w].number) for w in _FATAL]
-        step = mujoco.mj_step
+        before = d.warning.number[_FATAL_INDEX]  # a copy (fancy indexing)
+        start = time.perf_counter()
         if self._push is None and steps >= ROLLOUT_MIN_STEPS:
-            # The hot path: MuJoCo's rollout steps ``d`` in C (same result as mj_step, d ends at the
-            # last state) and returns every intermediate state.
-            mujoco.mj_getState(m, d, self._state, _SPEC)
-            states = np.empty((1, steps, self._state.size))
-            # One Rollout kept for the run, arrays shaped as it expects: no per-call pool or checks.
-            self._rollout.rollout(
-                [m],
-                [d],
-                initial_state=self._state[None],
-                control=np.ascontiguousarray(np.broadcast_to(d.ctrl, (1, steps, m.nu))),
-                initial_warmstart=np.array(d.qacc_warmstart)[None],
-                state=states,
-                sensordata=np.empty((1, steps, m.nsensordata)),
-                nstep=steps,
-                skip_checks=True,
-            )
-            qpos[:] = states[0, :, 1 : 1 + m.nq]
-            qvel[:] = states[0, :, 1 + m.nq : 1 + m.nq + m.nv]
-        elif self._push is None:
-            for i in range(steps):
-                step(m, d)
-                qpos[i] = d.qpos
-                qvel[i] = d.qvel
+            qpos, qvel = self._roll(steps)
         else:
+            qpos, qvel = np.empty((steps, m.nq)), np.empty((steps, m.nv))
             for i in range(steps):
-                self._apply_push()
-                step(m, d)
+                if self._push is not None:
+                    self._apply_push()
+                mujoco.mj_step(m, d)
                 qpos[i] = d.qpos
                 qvel[i] = d.qvel
+        self.step_time += time.perf_counter() - start
         n = steps
-        finite = np.all(np.isfinite(qpos), axis=1) & np.all(np.isfinite(qvel), axis=1)
-        if not finite.all():
+        if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
+            finite = np.all(np.isfinite(qpos), axis=1) & np.all(np.isfinite(qvel), axis=1)
             n, self.failure = int(np.argmin(finite)), "non-finite state"
-        for w, count in zip(_FATAL, before, strict=True):
-            if d.warning[w].number > count and self.failure is None:
+        after = d.warning.number
+        for w, index, count in zip(_FATAL, _FATAL_INDEX, before, strict=True):
+            if after[index] > count and self.failure is None:
                 self.failure = f"physics warning {w.name}"
         qpos, qvel = qpos[:n], qvel[:n]
-        angles = euler(qpos[:, 3:7])
-        tilted = np.flatnonzero(np.maximum(np.abs(angles[:, 1]), np.abs(angles[:, 2])) > TIP_LIMIT)
+        yaw, pitch, roll = _euler_columns(qpos[:, 3:7])
+        tilted = np.flatnonzero(np.maximum(np.abs(pitch), np.abs(roll)) > TIP_LIMIT)
         lifted = np.flatnonzero(qpos[:, 2] - self._rest_height > LIFT_LIMIT)
         for index, reason in ((tilted, "tipped"), (lifted, "left the floor")):
             if len(index) and (self.failure is None or index[0] < n):
                 n, self.failure = int(index[0]) + 1, reason
-        qpos, qvel, angles = qpos[:n], qvel[:n], angles[:n]
-        yaw = np.unwrap(np.concatenate([[self._yaw], angles[:, 0]]))[1:]
-        if len(yaw):
-            self._yaw = float(yaw[-1])
-        poses = np.column_stack([qpos[:, 0], qpos[:, 1], yaw])
+        qpos, qvel = qpos[:n], qvel[:n]
+        poses = np.empty((n, 3))
+        poses[:, :2] = qpos[:, :2]
+        poses[:, 2] = unwrap_from(self._yaw, yaw[:n])
+        if n:
+            self._yaw = float(poses[-1, 2])
         chunk = (qpos, qvel, self._command)
         self._pending.append(chunk)
         if self.keep_snapshots:
             self._since_snapshot.append(chunk)
-        self._pending_rows += len(qpos)
+        self._pending_rows += n
         if self._pending_rows >= FLUSH_ROWS:
             self.flush()
         self.sensor.record(poses)
         return poses
+
+    def _roll(self, steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """The hot path: MuJoCo's rollout steps ``data`` in C (the same result as mj_step; ``data`` ends at
+        the last state) and returns every intermediate state. Returns views of qpos (steps, nq) and qvel
+        (steps, nv) into that output."""
+        m, d = self.model, self.data
+        mujoco.mj_getState(m, d, self._state[0], _SPEC)
+        self._warmstart[0] = d.qacc_warmstart
+        control = np.empty((1, steps, m.nu))
+        control[:] = d.ctrl
+        states = np.empty((1, steps, self._state.shape[1]))
+        # One Rollout kept for the run, arrays shaped as it expects: no per-call pool or checks. The
+        # sensors are not read, so their values are not copied out.
+        self._rollout.rollout(
+            [m],
+            [d],
+            initial_state=self._state,
+            control=control,
+            initial_warmstart=self._warmstart,
+            state=states,
+            sensordata=None,
+            nstep=steps,
+            skip_checks=True,
+        )
+        return states[0, :, 1 : 1 + m.nq], states[0, :, 1 + m.nq : 1 + m.nq + m.nv]
 
     def _apply_push(self) -> None:
         push, d = self._push, self.data
@@ -224,7 +261,10 @@ class MujocoPlant:
         achieved = np.column_stack([np.einsum("ni,ni->n", qvel[:, :3], heading), omega[:, 2]])
         slip = np.zeros((len(qpos), 2))
         for k in range(2):
-            lever = R @ self._wheel_offsets[k]
+            o = self._wheel_offsets[k]
+            # R @ o written out, summed in the order of numpy's own loop for it (the batched matmul
+            # cost more than the rest of the statistics).
+            lever = R[:, :, 0] * o[0] + R[:, :, 1] * o[1] + R[:, :, 2] * o[2]
             centre_vel = qvel[:, :3] + _cross(omega, lever)
             spin = omega + qvel[:, 6 + k, None] * R[:, :, 1]
             # contact point at -r z from the centre: spin x (-r z) = r [-spin_y, spin_x, 0]
