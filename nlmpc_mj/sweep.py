@@ -44,6 +44,9 @@ METRIC_COLUMNS = [
     "computation_overruns",
     "real_time_factor",
     "wall_time",
+    "physics_time",
+    "solver_time",
+    "other_time",
 ]
 SINGLE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 
@@ -93,6 +96,7 @@ def run_trial(base: str, overrides: list[str], trial: dict[str, Any], bound: flo
 def _flatten(m: dict[str, Any]) -> dict[str, Any]:
     slip = m.get("wheel_slip") or {}
     rms = m.get("command_tracking_rms") or [None, None]
+    split = m.get("time_split") or {}
     return {
         "status": m["status"],
         "failure_reason": m["failure_reason"] or "",
@@ -117,6 +121,9 @@ def _flatten(m: dict[str, Any]) -> dict[str, Any]:
         "computation_overruns": m.get("computation_overruns", 0),
         "real_time_factor": m["real_time_factor"],
         "wall_time": m["wall_time"],
+        "physics_time": split.get("physics"),
+        "solver_time": split.get("solver"),
+        "other_time": split.get("other"),
     }
 
 

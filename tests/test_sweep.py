@@ -29,7 +29,7 @@ trials = 2
 [montecarlo.keys]
 "plant.mismatch.measurement_delay" = { dist = "uniform", low = 0.0, high = 0.1 }
 """
-TIMING = {"wall_time", "real_time_factor"}
+TIMING = {"wall_time", "real_time_factor", "physics_time", "solver_time", "other_time"}
 
 
 @pytest.fixture
