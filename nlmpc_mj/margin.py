@@ -296,9 +296,11 @@ def margins_figure(sweep: Sweep, margins: list[Margin]) -> bytes:
     ax.axvline(0, color="k", lw=0.8)
     ax.set_yticks(np.arange(len(keys)) + 0.4 - height / 2, [k.rsplit(".", 1)[-1] for k in keys])
     ax.set_xlim(-1.05, 1.05)
-    ax.set_xlabel(
-        f"margin as a fraction of the search range (left: below nominal, right: above; 1 = > range); "
-        f"a value passes at >= {sweep.margin_pass_rate:.0%} of {sweep.replicates} replicates"
+    ax.set_xlabel("margin as a fraction of the search range (left: below nominal, right: above; 1 = > range)")
+    ax.set_title(
+        f"{sweep.name}: a value passes when >= {sweep.margin_pass_rate:.0%} of its {sweep.replicates} replicates "
+        "pass; whiskers reach the first failing value",
+        fontsize=9,
     )
     ax.legend(fontsize=8)
     buffer = io.BytesIO()
