@@ -48,16 +48,22 @@ def comparable(rows):
     return [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
 
 
-def test_one_and_two_workers_give_the_same_results_and_resume_completes_a_partial_run(sweep, tmp_path):
+def test_one_and_two_workers_give_the_same_results_and_resume_completes_a_partial_run(tmp_path):
+    """A replicated sweep (2 replicates of every point and draw)."""
+    path = tmp_path / "replicated.toml"
+    path.write_text(SWEEP.replace("seed = 3", "seed = 3\nreplicates = 2"))
+    sweep = load_sweep(path)
     with executor(1) as pool:
         one = run(sweep, pool, tmp_path / "one.csv")
     with executor(2) as pool:
         two = run(sweep, pool, tmp_path / "two.csv")
         assert comparable(one) == comparable(two)
-        assert len(one) == 8 and {r["status"] for r in one} == {"completed"}
+        assert len(one) == 16 and {r["status"] for r in one} == {"completed"}
+        assert sorted({r["replicate"] for r in one}) == [0, 1]
+        assert len({r["initial_state"] for r in one}) == 8  # 4 points x 2 replicates, shared by controllers
         # resume: keep the header and 3 finished rows, run the rest
         lines = (tmp_path / "two.csv").read_text().splitlines()
-        (tmp_path / "part.csv").write_text("\n".join(lines[:4]) + "\n")
+        (tmp_path / "part.csv").write_text("\n".join(lines[:4]) + "\n")  # the header and 3 rows
         from nlmpc_mj.sweep import completed_indices
 
         done = completed_indices(tmp_path / "part.csv")
@@ -304,3 +310,28 @@ def test_a_signal_stops_the_sweep_keeping_finished_rows_and_resume_finishes_it(t
     assert resumed.returncode == 0, resumed.stderr
     final = read_results(results)
     assert sorted(r["index"] for r in final) == list(range(804))
+
+
+def test_cli_margin_writes_brackets_with_their_replicates(tmp_path):
+    """Measurement delay on fig. 7 (2 s, kinematic): the NLMPC passes at nominal and fails at 0.5 s."""
+    import json
+    import subprocess
+    import sys
+
+    path = tmp_path / "m.toml"
+    path.write_text(
+        SWEEP.split("[grid]")[0].replace("seed = 3", "seed = 3\nreplicates = 2")
+        + '[margin]\npass_rate = 0.5\n"plant.mismatch.measurement_delay" = '
+        "{ nominal = 0.0, low = 0.0, high = 0.5, resolution = 0.1 }\n"
+    )
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "nlmpc_mj.cli", "margin", str(path), "--out", str(out), "--workers", "2"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    found = json.loads((out / "margins.json").read_text())
+    exp = next(m for m in found if m["controller"] == "exp")
+    assert exp["trials"] == 2 * exp["evaluations"] == 2 * len(exp["history"])
+    assert exp["good"]["passed"] >= 1 and exp["bad"]["passed"] <= 0 and exp["bad"]["value"] <= 0.5
+    assert 0 < exp["bad"]["value"] - exp["good"]["value"] <= 0.1
+    table = (out / "margins.md").read_text()
+    assert f"passes {exp['good']['passed']}/2 at" in table and (out / "margins.png").stat().st_size > 0
