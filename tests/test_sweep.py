@@ -158,6 +158,17 @@ def test_results_csv_header_has_the_swept_keys(sweep, tmp_path):
     ]
 
 
+def margin_sweep(tmp_path, replicates: int, pass_rate: float, high: float, resolution: float):
+    """The small sweep with a measurement-delay [margin] instead of its grid and draws."""
+    path = tmp_path / "m.toml"
+    path.write_text(
+        SWEEP.split("[grid]")[0].replace("seed = 3", f"seed = 3\nreplicates = {replicates}")
+        + f'[margin]\npass_rate = {pass_rate}\n"plant.mismatch.measurement_delay" = '
+        f"{{ nominal = 0.0, low = 0.0, high = {high}, resolution = {resolution} }}\n"
+    )
+    return path
+
+
 class _Inline:
     """An executor that runs each task at once, in this process."""
 
@@ -201,13 +212,7 @@ def test_a_margin_value_passes_only_at_the_pass_rate_of_its_replicates():
 
 
 def test_margins_run_every_replicate_with_its_own_seed_on_the_pool(tmp_path):
-    path = tmp_path / "m.toml"
-    path.write_text(
-        SWEEP.split("[grid]")[0].replace("seed = 3", "seed = 3\nreplicates = 3")
-        + '[margin]\npass_rate = 0.6\n"plant.mismatch.measurement_delay" = '
-        "{ nominal = 0.0, low = 0.0, high = 0.3, resolution = 0.05 }\n"
-    )
-    sweep = load_sweep(path)
+    sweep = load_sweep(margin_sweep(tmp_path, replicates=3, pass_rate=0.6, high=0.3, resolution=0.05))
     calls = []
 
     def fake(base, overrides, trial, bound, rrd):
@@ -318,12 +323,7 @@ def test_cli_margin_writes_brackets_with_their_replicates(tmp_path):
     import subprocess
     import sys
 
-    path = tmp_path / "m.toml"
-    path.write_text(
-        SWEEP.split("[grid]")[0].replace("seed = 3", "seed = 3\nreplicates = 2")
-        + '[margin]\npass_rate = 0.5\n"plant.mismatch.measurement_delay" = '
-        "{ nominal = 0.0, low = 0.0, high = 0.5, resolution = 0.1 }\n"
-    )
+    path = margin_sweep(tmp_path, replicates=2, pass_rate=0.5, high=0.5, resolution=0.1)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "nlmpc_mj.cli", "margin", str(path), "--out", str(out), "--workers", "2"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
