@@ -158,10 +158,11 @@ def test_an_interrupted_run_leaves_a_valid_recording_and_its_metrics(tmp_path, s
         text=True,
     )
     rrd = tmp_path / "recording.rrd"
+    # Interrupt once the recording holds some of the run, whatever the machine's speed: the path so far is
+    # logged whole at every sample, so the file (and its verification) grows with the square of the run.
     deadline = time.monotonic() + 60
-    while not rrd.exists() and time.monotonic() < deadline:
-        time.sleep(0.1)
-    time.sleep(3.0)  # well into the run: 3000 s of simulated time take far longer
+    while (not rrd.exists() or rrd.stat().st_size < 2_000_000) and time.monotonic() < deadline:
+        time.sleep(0.05)
     assert proc.poll() is None, "the run ended before it could be interrupted"
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
