@@ -15,7 +15,9 @@ The per-trial split comes from the first ``--split-trials`` trials of the same s
 process: load_config, then run_experiment, whose metrics' ``time_split`` divides the closed loop into
 physics (of which MuJoCo's own stepping), solver and other; the rest of run_experiment is building the
 controller and the plant and computing the metrics. What a sweep spends per trial beyond that (core
-seconds per trial minus the in-process total) is process start-up, task hand-off and results.csv.
+seconds per trial minus the in-process total) is process start-up, task hand-off and results.csv. The
+sweep's own trials' closed-loop split (results.csv's physics_time, solver_time and other_time) is
+printed too.
 """
 
 from __future__ import annotations
@@ -93,6 +95,16 @@ def in_process_split(sweep, todo) -> dict[str, float]:
     return {key: statistics.median(values) for key, values in parts.items()}
 
 
+def _medians(rows: list[dict], columns: tuple[str, ...]) -> dict[str, float]:
+    """Median milliseconds per trial of each results.csv time column that the rows fill."""
+    out = {}
+    for column in columns:
+        values = [1e3 * r[column] for r in rows if isinstance(r.get(column), float)]
+        if values:
+            out[column] = statistics.median(values)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trials", type=int, default=200)
@@ -121,6 +133,7 @@ def main() -> None:
                 "core_ms_per_trial": 1e3 * workers * wall / len(rows),
                 "passed": sum(1 for r in rows if r["passed"] is True),
                 "completed": len(rows),
+                "loop_ms": _medians(rows, ("wall_time", "physics_time", "solver_time", "other_time")),
             }
     for key, values in bare_step_times(args.bound_repeats).items():
         steps[key] += values
@@ -159,9 +172,16 @@ def main() -> None:
         )
     for workers, w in report["workers"].items():
         w["outside_trials_ms"] = w["core_ms_per_trial"] - s["total"]
+        loop = w["loop_ms"]
+        in_sweep = (
+            f"; its trials' closed loops (results.csv medians): {loop['wall_time']:.1f} = physics "
+            f"{loop['physics_time']:.1f} + solver {loop['solver_time']:.1f} + other {loop['other_time']:.1f}"
+            if "physics_time" in loop
+            else ""
+        )
         print(
             f"  {workers} worker(s): {w['core_ms_per_trial']:.1f} core-ms per trial, of which "
-            f"{w['outside_trials_ms']:.1f} outside the trials (start-up, hand-off, results.csv)"
+            f"{w['outside_trials_ms']:.1f} beyond the in-process trial (start-up, hand-off, results.csv){in_sweep}"
         )
     if args.json:
         args.json.write_text(json.dumps(report, indent=2) + "\n")

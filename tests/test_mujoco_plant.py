@@ -391,3 +391,27 @@ def test_step_time_counts_only_the_simulators_stepping():
     assert after_rollout > 0.0
     drive(p, 0.3, 0.5, 0.004)  # two steps: the mj_step loop
     assert p.step_time > after_rollout
+
+
+def test_a_fatal_physics_warning_ends_the_run_naming_the_first_in_order(monkeypatch):
+    import mujoco
+
+    p = plant()
+    roll = p._roll
+
+    def warned(steps):
+        out = roll(steps)
+        for warning in (mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS):
+            p.data.warning[warning].number += 1  # as MuJoCo counts them during the steps
+        return out
+
+    monkeypatch.setattr(p, "_roll", warned)
+    assert len(drive(p, 0.3, 0.0, 0.2)) == 100  # every step is kept: the state itself is fine
+    assert p.failure == "physics warning mjWARN_BADQPOS"
+
+
+def test_a_non_finite_state_ends_the_run_at_the_last_finite_step():
+    p = plant()
+    drive(p, 0.3, 0.0, 0.02)
+    p.data.qvel[0] = np.nan
+    assert len(drive(p, 0.3, 0.0, 0.2)) == 0 and p.failure == "non-finite state"

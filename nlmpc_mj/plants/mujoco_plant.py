@@ -146,6 +146,7 @@ class MujocoPlant:
         self._track_sq = np.zeros(2)
         self._state = np.empty((1, mujoco.mj_stateSize(self.model, _SPEC)))
         self._warmstart = np.empty((1, self.model.nv))
+        self._warnings = self.data.warning.number  # a live view of the warning counters
         self.step_time = 0.0
         """Wall time in [s] spent inside MuJoCo's stepping (rollout or mj_step), the rest of advance() aside."""
         self._rollout = rollout.Rollout(nthread=0)
@@ -167,27 +168,26 @@ class MujocoPlant:
 
     def advance(self, steps: int) -> np.ndarray:
         m, d = self.model, self.data
-        before = d.warning.number[_FATAL_INDEX]  # a copy (fancy indexing)
+        before = self._warnings[_FATAL_INDEX]  # a copy (fancy indexing)
         start = time.perf_counter()
         if self._push is None and steps >= ROLLOUT_MIN_STEPS:
-            qpos, qvel = self._roll(steps)
+            state = self._roll(steps)
         else:
-            qpos, qvel = np.empty((steps, m.nq)), np.empty((steps, m.nv))
+            state = np.empty((steps, m.nq + m.nv))
             for i in range(steps):
                 if self._push is not None:
                     self._apply_push()
                 mujoco.mj_step(m, d)
-                qpos[i] = d.qpos
-                qvel[i] = d.qvel
+                state[i, : m.nq] = d.qpos
+                state[i, m.nq :] = d.qvel
         self.step_time += time.perf_counter() - start
+        qpos, qvel = state[:, : m.nq], state[:, m.nq :]
         n = steps
-        if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
-            finite = np.all(np.isfinite(qpos), axis=1) & np.all(np.isfinite(qvel), axis=1)
-            n, self.failure = int(np.argmin(finite)), "non-finite state"
-        after = d.warning.number
-        for w, index, count in zip(_FATAL, _FATAL_INDEX, before, strict=True):
-            if after[index] > count and self.failure is None:
-                self.failure = f"physics warning {w.name}"
+        if not np.isfinite(state).all():
+            n, self.failure = int(np.argmin(np.all(np.isfinite(state), axis=1))), "non-finite state"
+        grew = np.flatnonzero(self._warnings[_FATAL_INDEX] > before)
+        if len(grew) and self.failure is None:
+            self.failure = f"physics warning {_FATAL[grew[0]].name}"
         qpos, qvel = qpos[:n], qvel[:n]
         yaw, pitch, roll = _euler_columns(qpos[:, 3:7])
         tilted = np.flatnonzero(np.maximum(np.abs(pitch), np.abs(roll)) > TIP_LIMIT)
@@ -211,10 +211,10 @@ class MujocoPlant:
         self.sensor.record(poses)
         return poses
 
-    def _roll(self, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    def _roll(self, steps: int) -> np.ndarray:
         """The hot path: MuJoCo's rollout steps ``data`` in C (the same result as mj_step; ``data`` ends at
-        the last state) and returns every intermediate state. Returns views of qpos (steps, nq) and qvel
-        (steps, nv) into that output."""
+        the last state) and returns every intermediate state. Returns a view of [qpos, qvel] per step,
+        (steps, nq + nv), into that output."""
         m, d = self.model, self.data
         mujoco.mj_getState(m, d, self._state[0], _SPEC)
         self._warmstart[0] = d.qacc_warmstart
@@ -234,7 +234,7 @@ class MujocoPlant:
             nstep=steps,
             skip_checks=True,
         )
-        return states[0, :, 1 : 1 + m.nq], states[0, :, 1 + m.nq : 1 + m.nq + m.nv]
+        return states[0, :, 1 : 1 + m.nq + m.nv]
 
     def _apply_push(self) -> None:
         push, d = self._push, self.data
