@@ -163,10 +163,10 @@ class SolveLayout:
 class BufferedCall:
     """A Function of one vector to one vector, called through a CasADi ``FunctionBuffer``.
 
-    Numpy arrays go in and out without conversion to and from DM, which cost about 50 us per call
-    from Python (more than a warm-started solve of fig. 7 computes). The output and the statistics are
-    those of a plain call; as there, :meth:`stats` describe the Function's last call (a solver nested in
-    it reports through the Function, whichever buffer called it).
+    Numpy arrays go in and out without conversion to and from DM, which cost more per call than a
+    warm-started solve of fig. 7 computes (docs/throughput.md). The output and the statistics are those
+    of a plain call; as there, :meth:`stats` describe the Function's last call (a solver nested in it
+    reports through the Function, whichever buffer called it).
 
     Args:
         function: A Function with one dense column input and one dense column output.
