@@ -36,7 +36,7 @@ from __future__ import annotations
 import itertools
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -347,11 +347,9 @@ def _pass_rate(value: Any, source: str) -> float:
 
 def _with_initial_condition(sweep: Sweep) -> Sweep:
     """Record the base's initial state and input after [set], which replicates perturb."""
-    import dataclasses
-
     overrides = [f"{k}={toml_literal(v)}" for k, v in sweep.common.items()]
     cfg = load_config(sweep.base, overrides)
-    return dataclasses.replace(sweep, initial_state=cfg.initial_state, initial_input=cfg.initial_input)
+    return replace(sweep, initial_state=cfg.initial_state, initial_input=cfg.initial_input)
 
 
 def _table(value: Any, key: str, source: str) -> dict[str, Any]:
