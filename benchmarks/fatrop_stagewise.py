@@ -43,7 +43,7 @@ def stagewise_solver(cfg) -> tuple[ca.Function, np.ndarray, np.ndarray]:
     s0, refs = ca.SX.sym("s0", NS), ca.SX.sym("r", 3, p)
     Q, P, R, Om = (np.array(M) for M in (cfg.Q, cfg.P, cfg.R, cfg.terminal_weight))
     w, g, lbg, ubg, equality, cost = [], [], [], [], [], 0
-    lo, hi = [cfg.u_bounds[0], cfg.w_bounds[0]], [cfg.u_bounds[1], cfg.w_bounds[1]]
+    lo, hi = list(cfg.input_lower), list(cfg.input_upper)
 
     def constrain(expr, low, high, eq):
         g.append(expr)

@@ -16,7 +16,7 @@ import json
 import numpy as np
 
 from nlmpc_mj import load_config, run_experiment
-from nlmpc_mj.experiments import resolve_experiment
+from nlmpc_mj.config.experiments import resolve_experiment
 
 FEASIBLE = ['controller.du_max="robot"', 'controller.lateral_accel_max="robot"']
 BASELINES = {

@@ -27,7 +27,7 @@ import numpy as np
 
 from nlmpc_mj import load_config, run_experiment
 from nlmpc_mj.controllers import make_controller
-from nlmpc_mj.controllers.nlmpc import _prepared
+from nlmpc_mj.controllers.nlmpc import clear_prepared
 from nlmpc_mj.loggers import NullLogger
 from nlmpc_mj.loop import simulate
 from nlmpc_mj.plants import make_plant
@@ -67,7 +67,7 @@ def bench(stem: str, solver: str, transcription: str, repeats: int) -> dict[str,
     rebuilds = []
     for _ in range(repeats):
         reference = make_reference(cfg.reference, cfg.duration + 10.0)
-        _prepared.cache_clear()  # the disk cache warm, the in-process reuse cleared
+        clear_prepared()  # the disk cache warm, the in-process reuse cleared
         start = time.perf_counter()
         make_controller(cfg, reference)
         builds.append(time.perf_counter() - start)

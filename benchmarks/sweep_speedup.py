@@ -36,8 +36,8 @@ from mujoco import rollout
 
 from nlmpc_mj import load_config, run_experiment
 from nlmpc_mj.plants.mujoco_plant import MujocoPlant
-from nlmpc_mj.sweep import executor, read_results, run_sweep
-from nlmpc_mj.sweep_config import load_sweep, trials
+from nlmpc_mj.robustness.runner import executor, read_results, run_sweep
+from nlmpc_mj.robustness.spec import load_sweep, trials
 
 ROOT = Path(__file__).resolve().parent.parent
 SWEEP = ROOT / "experiments" / "robustness" / "montecarlo.toml"

@@ -1,7 +1,7 @@
 """nlmpc-mj: does a kinematic-model NLMPC survive a physical robot? A validation harness."""
 
-from nlmpc_mj.config import ExperimentConfig
-from nlmpc_mj.config_load import load_config
+from nlmpc_mj.config.load import load_config
+from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.errors import ConfigError, NlmpcMjError
 from nlmpc_mj.loop import run_experiment
 from nlmpc_mj.result import Result

@@ -10,8 +10,8 @@ import sys
 import threading
 from pathlib import Path
 
+from nlmpc_mj.config.experiments import DEFAULT_EXPERIMENT, list_experiments, resolve_experiment
 from nlmpc_mj.errors import ConfigError, NlmpcMjError, OutputError
-from nlmpc_mj.experiments import DEFAULT_EXPERIMENT, list_experiments, resolve_experiment
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -123,10 +123,10 @@ def _parser() -> argparse.ArgumentParser:
 def _sweep(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from nlmpc_mj.outputs import prepare_output_dir, write_atomic
-    from nlmpc_mj.sweep import completed_indices, executor, read_results, run_sweep
-    from nlmpc_mj.sweep_config import load_sweep, trials
-    from nlmpc_mj.sweep_report import figures, summary_markdown
+    from nlmpc_mj.outputs.files import prepare_output_dir, write_atomic
+    from nlmpc_mj.robustness.report import figures, summary_markdown
+    from nlmpc_mj.robustness.runner import completed_indices, executor, read_results, run_sweep
+    from nlmpc_mj.robustness.spec import load_sweep, trials
 
     sweep = load_sweep(args.sweep)
     if args.workers < 1:
@@ -169,10 +169,10 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _margin(args: argparse.Namespace) -> int:
-    from nlmpc_mj.margin import margins_figure, margins_json, margins_markdown, run_margins
-    from nlmpc_mj.outputs import prepare_output_dir, write_atomic
-    from nlmpc_mj.sweep import executor
-    from nlmpc_mj.sweep_config import load_sweep
+    from nlmpc_mj.outputs.files import prepare_output_dir, write_atomic
+    from nlmpc_mj.robustness.margin import margins_figure, margins_json, margins_markdown, run_margins
+    from nlmpc_mj.robustness.runner import executor
+    from nlmpc_mj.robustness.spec import load_sweep
 
     sweep = load_sweep(args.sweep)
     if args.workers < 1:
@@ -191,9 +191,9 @@ def _margin(args: argparse.Namespace) -> int:
 
 
 def _fidelity(args: argparse.Namespace) -> int:
-    from nlmpc_mj.config_load import load_config
-    from nlmpc_mj.fidelity import TARGET_PERCENT, fidelity, fidelity_markdown, worst
-    from nlmpc_mj.outputs import metrics_json, prepare_output_dir, write_atomic
+    from nlmpc_mj.config.load import load_config
+    from nlmpc_mj.outputs.files import metrics_json, prepare_output_dir, write_atomic
+    from nlmpc_mj.studies.fidelity import TARGET_PERCENT, fidelity, fidelity_markdown, worst
 
     cfg = load_config("fidelity", ['plant.type="mujoco"', *args.overrides], text="")
     out = prepare_output_dir(args.out)
@@ -218,9 +218,9 @@ def _fidelity(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from nlmpc_mj.config_load import load_config
+    from nlmpc_mj.config.load import load_config
     from nlmpc_mj.loop import run_experiment
-    from nlmpc_mj.outputs import prepare_output_dir, prepare_output_file, write_outputs
+    from nlmpc_mj.outputs.files import prepare_output_dir, prepare_output_file, write_outputs
 
     if args.no_rrd and (args.save is not None or args.spawn or args.connect):
         raise ConfigError("--no-rrd", "", "contradicts --save, --spawn and --connect; give one or the other")
@@ -289,17 +289,17 @@ def _view(args: argparse.Namespace) -> int:
 
 
 def _list(args: argparse.Namespace) -> int:
-    import tomllib
+    from nlmpc_mj.config.load import read_toml
 
     for name, path in list_experiments().items():
-        description = tomllib.loads(path.read_text(encoding="utf-8")).get("description", "")
+        description = read_toml(path).get("description", "")
         print(f"{name:45s} {description}")
     return 0
 
 
 def _reproduce(args: argparse.Namespace) -> int:
-    from nlmpc_mj.outputs import prepare_output_dir
-    from nlmpc_mj.reproduce import reproduce
+    from nlmpc_mj.outputs.files import prepare_output_dir
+    from nlmpc_mj.studies.reproduce import reproduce
 
     out = prepare_output_dir(args.out)
     claims = reproduce(out, args.overrides)

@@ -8,8 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nlmpc_mj.config import ExperimentConfig
-from nlmpc_mj.config_load import config_to_dict
+from nlmpc_mj.config.load import config_to_dict
+from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.controllers import Controller, make_controller
 from nlmpc_mj.loggers import Logger, NullLogger
 from nlmpc_mj.metrics import compute_metrics

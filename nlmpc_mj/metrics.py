@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nlmpc_mj.config import ExperimentConfig
+from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.result import ControlTrace
 
 SETTLE_POSITION = 0.01
@@ -64,8 +64,8 @@ def compute_metrics(
     """All metrics of metrics.json except the config and the plant's own."""
     ctrl = cfg.controller
     commands = np.array(control.command).reshape(-1, 2)
-    lo = np.array([ctrl.u_bounds[0], ctrl.w_bounds[0]])
-    hi = np.array([ctrl.u_bounds[1], ctrl.w_bounds[1]])
+    lo = np.array(ctrl.input_lower)
+    hi = np.array(ctrl.input_upper)
     tol = 1e-6 * np.maximum(1.0, np.abs(hi))
     violations = int(np.sum(np.any((commands < lo - tol) | (commands > hi + tol), axis=1)))
     solve_ms = control.solve_ms()

@@ -12,14 +12,14 @@ from typing import Protocol
 import numpy as np
 
 from nlmpc_mj import unicycle
-from nlmpc_mj.config import (
+from nlmpc_mj.config.expression import compile_expression
+from nlmpc_mj.config.schema import (
     CircleReference,
     FigureEightReference,
     ReferenceConfig,
     SetpointReference,
     VelocityReference,
 )
-from nlmpc_mj.expression import compile_expression
 
 
 class Reference(Protocol):

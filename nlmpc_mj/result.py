@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nlmpc_mj.config import ExperimentConfig
+from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.controllers.base import SolveRecord
 
 

@@ -38,7 +38,7 @@ def compile_cache(tmp_path_factory):
 @pytest.fixture(autouse=True)
 def fresh_prepared_problems():
     """Each test builds its controllers afresh: the per-process reuse must not hide a fallback."""
-    from nlmpc_mj.controllers.nlmpc import _prepared
+    from nlmpc_mj.controllers.nlmpc import clear_prepared
 
-    _prepared.cache_clear()
+    clear_prepared()
     yield

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from nlmpc_mj.cli import main
-from nlmpc_mj.experiments import list_experiments
-from nlmpc_mj.outputs import TRAJECTORY_COLUMNS
+from nlmpc_mj.config.experiments import list_experiments
+from nlmpc_mj.outputs.files import TRAJECTORY_COLUMNS
 
 PAPER = Path(__file__).resolve().parent.parent / "experiments" / "paper"
 

@@ -6,7 +6,7 @@ import pytest
 
 from nlmpc_mj import ConfigError, load_config, robot
 from nlmpc_mj.cli import main
-from nlmpc_mj.config_load import config_to_dict
+from nlmpc_mj.config.load import config_to_dict
 
 MINIMAL = """
 [controller]

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from nlmpc_mj.expression import ExpressionError, compile_expression
+from nlmpc_mj.config.expression import ExpressionError, compile_expression
 
 
 def test_evaluates_vectorised():

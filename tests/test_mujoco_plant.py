@@ -53,7 +53,7 @@ def test_a_larger_right_wheel_curves_left_at_the_kinematic_rate():
 
 
 def test_identified_geometry_recovers_a_track_width_mismatch():
-    from nlmpc_mj.fidelity import fidelity
+    from nlmpc_mj.studies.fidelity import fidelity
 
     cfg = load_config("t.toml", ['plant.type="mujoco"', "plant.mismatch.track_width_scale=1.1"], text="")
     _, (radius, track) = fidelity(cfg)
@@ -62,7 +62,7 @@ def test_identified_geometry_recovers_a_track_width_mismatch():
 
 
 def test_nominal_fidelity_within_two_percent():
-    from nlmpc_mj.fidelity import TARGET_PERCENT, fidelity, worst
+    from nlmpc_mj.studies.fidelity import TARGET_PERCENT, fidelity, worst
 
     drifts, (radius, track) = fidelity(load_config("t.toml", ['plant.type="mujoco"'], text=""))
     assert worst(drifts, "position_percent") <= TARGET_PERCENT
@@ -302,7 +302,7 @@ def test_the_plant_model_is_the_scene_files_model_without_its_skybox(monkeypatch
 
     import mujoco
 
-    from nlmpc_mj.config import MismatchConfig
+    from nlmpc_mj.config.schema import MismatchConfig
     from nlmpc_mj.plants import model
 
     mismatch = dataclasses.replace(MismatchConfig(), **MISMATCH)
@@ -323,7 +323,7 @@ def test_the_plant_model_is_the_scene_files_model_without_its_skybox(monkeypatch
 def test_the_parsed_scene_is_reused_and_every_copy_compiles_to_a_freshly_parsed_model():
     import dataclasses
 
-    from nlmpc_mj.config import MismatchConfig
+    from nlmpc_mj.config.schema import MismatchConfig
     from nlmpc_mj.plants import model
 
     mismatch = dataclasses.replace(MismatchConfig(), **MISMATCH)

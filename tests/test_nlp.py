@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from nlmpc_mj import unicycle
-from nlmpc_mj.config import ControllerConfig
+from nlmpc_mj.config.schema import ControllerConfig
 from nlmpc_mj.controllers.nlp import build_nlp, gauss_newton_hessian, parameter_vector
 from nlmpc_mj.controllers.solvers import nlp_solver, succeeded
 

@@ -7,7 +7,7 @@ import json
 import numpy as np
 
 from nlmpc_mj import run_experiment
-from nlmpc_mj.outputs import metrics_json, trajectory_csv, write_atomic
+from nlmpc_mj.outputs.files import metrics_json, trajectory_csv, write_atomic
 
 
 def test_trajectory_csv_equals_the_trace(paper_config):

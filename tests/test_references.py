@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from nlmpc_mj.config import CircleReference, FigureEightReference, SetpointReference, VelocityReference
+from nlmpc_mj.config.schema import CircleReference, FigureEightReference, SetpointReference, VelocityReference
 from nlmpc_mj.references import make_reference
 
 

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from nlmpc_mj.reproduce import evaluate_claims, run_paper
+from nlmpc_mj.studies.reproduce import evaluate_claims, run_paper
 
 COMMITTED = Path(__file__).resolve().parent.parent / "experiments" / "paper" / "reproduction.md"
 

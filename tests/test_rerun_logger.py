@@ -54,7 +54,7 @@ def recorded(tmp_path_factory):
     out = tmp_path_factory.mktemp("rec")
     cfg = load_config(MUJOCO / "fig07_exponential.toml")
     result = run_experiment(cfg, RerunLogger(Sink(save=out / "recording.rrd")))
-    from nlmpc_mj.outputs import write_outputs
+    from nlmpc_mj.outputs.files import write_outputs
 
     write_outputs(result, out, figure=False)
     return out, result

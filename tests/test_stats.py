@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from nlmpc_mj.stats import (
+from nlmpc_mj.robustness.stats import (
     bootstrap_interval,
     coefficient_of_variation,
     intervals_separate,

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from nlmpc_mj.errors import OutputError
-from nlmpc_mj.margin import Evaluation, Search, run_margins
-from nlmpc_mj.sweep import executor, read_results, run_sweep, run_trial
-from nlmpc_mj.sweep_config import MarginSpec, load_sweep, trials
-from nlmpc_mj.sweep_report import cvar, paired_comparisons, spread_flag, summarise
+from nlmpc_mj.robustness.margin import Evaluation, Search, run_margins
+from nlmpc_mj.robustness.report import cvar, paired_comparisons, spread_flag, summarise
+from nlmpc_mj.robustness.runner import executor, read_results, run_sweep, run_trial
+from nlmpc_mj.robustness.spec import MarginSpec, load_sweep, trials
 
 SWEEP = """
 name = "small"
@@ -64,7 +64,7 @@ def test_one_and_two_workers_give_the_same_results_and_resume_completes_a_partia
         # resume: keep the header and 3 finished rows, run the rest
         lines = (tmp_path / "two.csv").read_text().splitlines()
         (tmp_path / "part.csv").write_text("\n".join(lines[:4]) + "\n")  # the header and 3 rows
-        from nlmpc_mj.sweep import completed_indices
+        from nlmpc_mj.robustness.runner import completed_indices
 
         done = completed_indices(tmp_path / "part.csv")
         assert len(done) == 3
@@ -220,7 +220,7 @@ def test_margins_run_every_replicate_with_its_own_seed_on_the_pool(tmp_path):
         value = float(next(o for o in overrides if "measurement_delay=" in o).split("=")[1])
         return {"passed": value < 0.1 * (1 + trial["replicate"]), "final_position_error": 0.0}
 
-    import nlmpc_mj.margin as margin_module
+    import nlmpc_mj.robustness.margin as margin_module
 
     original = margin_module.run_trial
     margin_module.run_trial = fake

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from nlmpc_mj import ConfigError
-from nlmpc_mj.sweep_config import load_sweep, trials
+from nlmpc_mj.robustness.spec import load_sweep, trials
 
 SWEEP = """
 name = "s"

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nlmpc_mj.config import ExperimentConfig
+from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.controllers.base import Controller, SolveRecord
 from nlmpc_mj.references import Reference, Setpoint
 

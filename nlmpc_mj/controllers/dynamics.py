@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from nlmpc_mj.config import Discretisation
+from nlmpc_mj.config.schema import Discretisation
 
 
 def continuous(x: ca.SX, u: ca.SX) -> ca.SX:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nlmpc_mj.config import ControllerConfig
+from nlmpc_mj.config.schema import ControllerConfig
 from nlmpc_mj.references import Setpoint
 
 
@@ -22,8 +22,8 @@ class _FeedbackLaw:
         self.cfg = cfg
         self.dt = float(cfg.dt)
         self.pose = np.asarray(reference.pose, dtype=float)
-        self.lo = np.array([cfg.u_bounds[0], cfg.w_bounds[0]])
-        self.hi = np.array([cfg.u_bounds[1], cfg.w_bounds[1]])
+        self.lo = np.array(cfg.input_lower)
+        self.hi = np.array(cfg.input_upper)
 
     def compute(self, t: float, state: np.ndarray) -> tuple[np.ndarray, None]:
         command = self.law(t, setpoint_error(state, self.pose))

@@ -15,7 +15,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from nlmpc_mj.config import ControllerConfig
+from nlmpc_mj.config.schema import ControllerConfig
 from nlmpc_mj.controllers.base import SolveRecord
 from nlmpc_mj.controllers.dynamics import exact_step
 from nlmpc_mj.controllers.nlp import NU, NX, sqrt_psd
@@ -94,8 +94,8 @@ class LinearisedMpc:
         Lq, Lp, Lr, Lo = (ca.DM(sqrt_psd(M)) for M in (cfg.Q, cfg.P, cfg.R, cfg.terminal_weight))
         free, dx, shift = x0, ca.SX.zeros(NX), ca.SX.zeros(NU)
         residuals, g, lbg, ubg, states, inputs = [], [], [], [], [x0], []
-        lo = [cfg.u_bounds[0], cfg.w_bounds[0]]
-        hi = [cfg.u_bounds[1], cfg.w_bounds[1]]
+        lo = list(cfg.input_lower)
+        hi = list(cfg.input_upper)
         for l in range(1, p + 1):
             if l <= m:
                 shift = shift + du[:, l - 1]

@@ -8,7 +8,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from nlmpc_mj.config import ControllerConfig
+from nlmpc_mj.config.schema import ControllerConfig
 from nlmpc_mj.controllers import compiled
 from nlmpc_mj.controllers.base import SolveRecord
 from nlmpc_mj.controllers.nlp import NlpProblem, build_nlp, gauss_newton_hessian, parameter_vector
@@ -110,13 +110,18 @@ def _prepare(cfg: ControllerConfig) -> tuple[NlpProblem, dict, ca.Function | Non
 
     Kept per process for the last 32 configs and compile environments (:func:`_prepared`), so that a
     sweep's trials with one controller build it once: generating the C code to look up the compile
-    cache took 18 of the 32 ms of a warm fig. 7 build. A config that cannot be hashed (built by hand
+    cache is most of a warm build (docs/controller.md). A config that cannot be hashed (built by hand
     with lists or arrays) is prepared afresh.
     """
     try:
         return _prepared(cfg, compiled.environment() if _compiles(cfg) else None)
     except TypeError:  # unhashable field values
         return _prepared.__wrapped__(cfg, None)
+
+
+def clear_prepared() -> None:
+    """Forget the problems prepared in this process, so that the next controller is built afresh."""
+    _prepared.cache_clear()
 
 
 @functools.lru_cache(maxsize=32)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from nlmpc_mj.config import ControllerConfig
+from nlmpc_mj.config.schema import ControllerConfig
 from nlmpc_mj.controllers.dynamics import step_function
 
 NX, NU = 3, 2
@@ -71,8 +71,8 @@ def build_nlp(cfg: ControllerConfig) -> NlpProblem:
 
     # The cost is a sum of squares r'r: each weight W enters as its symmetric square root.
     Lq, Lp, Lr, Lo = (ca.DM(sqrt_psd(M)) for M in (cfg.Q, cfg.P, cfg.R, cfg.terminal_weight))
-    u_lo = np.array([cfg.u_bounds[0], cfg.w_bounds[0]])
-    u_hi = np.array([cfg.u_bounds[1], cfg.w_bounds[1]])
+    u_lo = np.array(cfg.input_lower)
+    u_hi = np.array(cfg.input_upper)
 
     residuals: list[ca.SX] = []
     g, lbg, ubg = [], [], []

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from nlmpc_mj.config import QpSolverName, SolverName
+from nlmpc_mj.config.schema import QpSolverName, SolverName
 from nlmpc_mj.controllers.compiled import compile_function
 from nlmpc_mj.controllers.nlp import NU, NX, NlpProblem
 
@@ -50,9 +50,8 @@ def compile_nlp(nlp: dict, hess_lag: ca.Function | None) -> tuple[dict, ca.Funct
     """The NLP with everything sqpmethod evaluates compiled to C and cached (see ``compiled``).
 
     f and g, with their Jacobian, become one library called from an MX NLP; the Hessian another.
-    Interpreted by CasADi's SX virtual machine, the Gauss-Newton Hessian took 17-29 us per evaluation
-    and f, g and the Jacobian 4-5 us per SQP iteration; compiled, 2 us and 2 us. Each part that does not
-    compile stays interpreted, with the same numbers.
+    Compiled, each evaluates several times faster than in CasADi's SX virtual machine (measured in
+    docs/controller.md). Each part that does not compile stays interpreted, with the same numbers.
     """
     w, p = nlp["x"], nlp["p"]
     fg = ca.Function("nlp_fg", [w, p], [nlp["f"], nlp["g"]], ["x", "p"], ["f", "g"])
@@ -68,11 +67,10 @@ def compile_nlp(nlp: dict, hess_lag: ca.Function | None) -> tuple[dict, ca.Funct
 
 LINE_SEARCH_STEPS = {"daqp": 10, "qrqp": 3}
 """Default backtracking steps of sqpmethod's line search (max_iter_ls); when they run out, it takes
-the step anyway. With CasADi's default of 3 and daqp, such steps took the first solve from
-[2, -1, 1] into a local minimum of twice IPOPT's cost (131.6 vs 67.0) and made fig. 9 diverge from
-its infeasible first QP (50 of 50 solves failed); with 10, every paper experiment reaches IPOPT's
-closed loop. With qrqp, 10 made sqpmethod iterate on until max_iter on fig. 9's rank-deficient QPs
-at the origin (solves of up to 340 ms), so qrqp keeps 3."""
+the step anyway. With CasADi's default of 3 and daqp, such steps led the first solve from [2, -1, 1]
+into a worse local minimum than IPOPT's and made fig. 9 diverge; with 10, every paper experiment
+reaches IPOPT's closed loop. With qrqp, 10 made sqpmethod iterate on to max_iter on fig. 9's
+rank-deficient QPs at the origin, so qrqp keeps 3 (docs/controller.md)."""
 
 QP_OPTIONS: dict[str, dict] = {
     "daqp": {"error_on_fail": False},
@@ -202,8 +200,8 @@ class BufferedCall:
 def solve_function(problem: NlpProblem, nlpsol: ca.Function) -> tuple[ca.Function, SolveLayout]:
     """One prebuilt Function per sample: warm start, solve, violation and unpacking in a single call.
 
-    Crossing from Python into CasADi costs about 20 us per argument, more than a warm-started solve
-    of fig. 7 computes; one input vector and one output vector keep that overhead to one crossing.
+    Each argument crossing from Python into CasADi costs about as much as a warm-started solve of
+    fig. 7 computes (docs/controller.md); one input vector and one output vector keep that overhead to one crossing.
     The solver's ``stats()`` are those of the last call of the returned Function.
     """
     pb = problem

@@ -6,7 +6,7 @@ from typing import Protocol
 
 import numpy as np
 
-from nlmpc_mj.config import ExperimentConfig
+from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.controllers.base import SolveRecord
 from nlmpc_mj.plants.base import Plant
 from nlmpc_mj.references import Reference

@@ -22,8 +22,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from nlmpc_mj.config import ExperimentConfig
-from nlmpc_mj.config_load import config_to_dict
+from nlmpc_mj.config.load import config_to_dict
+from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.controllers.base import SolveRecord
 from nlmpc_mj.plants.base import Plant
 from nlmpc_mj.references import Reference, Setpoint
@@ -120,7 +120,7 @@ class RerunLogger:
             static=True,
         )
         self._path = [start[:2]]
-        model = getattr(plant, "model", None)
+        model = plant.model
         if model is not None:
             from rerun_loader_mjcf import MJCFLogger
 

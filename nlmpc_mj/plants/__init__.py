@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from nlmpc_mj.config import ExperimentConfig
+from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.plants.base import Plant
 
 __all__ = ["Plant", "make_plant"]

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import mujoco
 
 
 class Plant(Protocol):
@@ -13,10 +16,16 @@ class Plant(Protocol):
     Attributes:
         timestep: Integration step in [s].
         failure: None while the plant is healthy; otherwise why the run must end (e.g. "tipped").
+        keep_snapshots: False by default; a logger sets it before the run so that ``snapshot`` can be
+            read after every ``advance`` (the plant then keeps each step's raw state).
+        model: The compiled MuJoCo model the plant steps, or None for a plant without one (loggers draw
+            the robot in 3D from it).
     """
 
     timestep: float
     failure: str | None
+    keep_snapshots: bool
+    model: mujoco.MjModel | None
 
     def apply(self, command: np.ndarray) -> None:
         """Command [u, w] in [m/s, rad/s], held until the next call (zero-order hold)."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from nlmpc_mj import unicycle
-from nlmpc_mj.config import ExperimentConfig
+from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.plants.base import decimate
 from nlmpc_mj.plants.sensor import Sensor
 
@@ -24,6 +24,7 @@ class KinematicPlant:
         self._pose = np.array(cfg.initial_state, dtype=float)
         self._command = np.zeros(2)
         self.keep_snapshots = False
+        self.model = None
         self._since_snapshot: list[tuple[int, np.ndarray]] = []
         self._snapshot_steps = 0
         self.sensor = Sensor(mis.sensor_noise_std, mis.measurement_delay, self.timestep, cfg.seed, self._pose)

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from nlmpc_mj import robot
-from nlmpc_mj.config import MismatchConfig
+from nlmpc_mj.config.schema import MismatchConfig
 
 WHEELS = ("left", "right")
 _COPYING = threading.Lock()

@@ -14,7 +14,7 @@ import numpy as np
 from mujoco import rollout
 
 from nlmpc_mj import robot
-from nlmpc_mj.config import ExperimentConfig
+from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.plants.base import decimate
 from nlmpc_mj.plants.model import build_model, wheel_radii
 from nlmpc_mj.plants.sensor import Sensor

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from nlmpc_mj import load_config, run_experiment
-from nlmpc_mj.sweep_config import DEFAULT_INITIAL_STATE_STD, PassCriterion
+from nlmpc_mj.robustness.spec import DEFAULT_INITIAL_STATE_STD, PassCriterion
 
 FIG07 = Path(__file__).resolve().parents[2] / "experiments" / "mujoco" / "fig07_exponential.toml"
 CRITERION = PassCriterion(0.05)

@@ -7,8 +7,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from nlmpc_mj.config_load import load_config
-from nlmpc_mj.experiments import list_experiments
+from nlmpc_mj.config.experiments import list_experiments
+from nlmpc_mj.config.load import load_config
 from nlmpc_mj.loop import run_experiment
 from nlmpc_mj.metrics import SETTLE_HEADING, SETTLE_POSITION, tracking_time
 from nlmpc_mj.result import Result
@@ -216,7 +216,7 @@ def reproduction_markdown(claims: list[Claim], command: str) -> str:
 
 def reproduce(out_dir: Path, overrides: list[str] | None = None, write_runs: bool = True) -> list[Claim]:
     """Run the paper, write each run's outputs and reproduction.md into ``out_dir``."""
-    from nlmpc_mj.outputs import write_atomic, write_outputs
+    from nlmpc_mj.outputs.files import write_atomic, write_outputs
 
     runs = run_paper(overrides)
     if write_runs:

@@ -9,8 +9,17 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from nlmpc_mj.result import Result
+
+
+def png_bytes(fig: Figure, dpi: int = 100) -> bytes:
+    """A matplotlib figure as PNG bytes; the figure is closed."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=dpi)
+    plt.close(fig)
+    return buffer.getvalue()
 
 
 def figure_png(result: Result) -> bytes:
@@ -66,7 +75,4 @@ def figure_png(result: Result) -> bytes:
         f"final position error {m['final_position_error']:.2e} m",
         fontsize=10,
     )
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
-    plt.close(fig)
-    return buffer.getvalue()
+    return png_bytes(fig, dpi=110)

@@ -1,6 +1,6 @@
 """Experiment configs: frozen dataclasses, one per component, with their defaults and documentation.
 
-Configs are data (TOML). They are parsed and validated once, in :mod:`nlmpc_mj.config_load`; every
+Configs are data (TOML). They are parsed and validated once, in :mod:`nlmpc_mj.config.load`; every
 other module receives these dataclasses and may trust them.
 """
 
@@ -143,6 +143,16 @@ class ControllerConfig:
     astolfi_k: float = field(default=1.0, metadata=doc("Astolfi k.", positive=True))
     astolfi_p2: float = field(default=25.0, metadata=doc("Astolfi p2."))
     astolfi_p3: float = field(default=-5.0, metadata=doc("Astolfi p3."))
+
+    @property
+    def input_lower(self) -> tuple[float, float]:
+        """Lower input bounds (u [m/s], w [rad/s])."""
+        return (self.u_bounds[0], self.w_bounds[0])
+
+    @property
+    def input_upper(self) -> tuple[float, float]:
+        """Upper input bounds (u [m/s], w [rad/s])."""
+        return (self.u_bounds[1], self.w_bounds[1])
 
     @property
     def is_mpc(self) -> bool:

@@ -18,7 +18,8 @@ from typing import Any, Literal
 import numpy as np
 
 from nlmpc_mj import robot
-from nlmpc_mj.config import (
+from nlmpc_mj.config.expression import ExpressionError, compile_expression
+from nlmpc_mj.config.schema import (
     REFERENCE_TYPES,
     ControllerConfig,
     ExperimentConfig,
@@ -26,12 +27,32 @@ from nlmpc_mj.config import (
     PlantConfig,
 )
 from nlmpc_mj.errors import ConfigError
-from nlmpc_mj.expression import ExpressionError, compile_expression
 
 _NESTED = {"controller": ControllerConfig, "plant": PlantConfig}
 _NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
 MAX_PLANT_STEPS = 1e8
 """Largest number of plant steps a run may take."""
+
+
+def read_toml(path: str | Path, text: str | None = None) -> dict[str, Any]:
+    """A TOML file's tables, or ConfigError naming the file: missing, unreadable or not valid TOML.
+
+    Args:
+        path: The file (only named in errors when ``text`` is given).
+        text: The file's contents, if already read.
+    """
+    source = str(path)
+    if text is None:
+        try:
+            text = Path(path).read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise ConfigError(source, "", "file not found") from None
+        except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+            raise ConfigError(source, "", f"cannot read: {exc.__class__.__name__}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(source, "", f"not valid TOML: {exc}") from None
 
 
 def load_config(path: str | Path, overrides: list[str] | None = None, text: str | None = None) -> ExperimentConfig:
@@ -46,17 +67,7 @@ def load_config(path: str | Path, overrides: list[str] | None = None, text: str 
         The validated config with every default resolved.
     """
     source = str(path)
-    if text is None:
-        try:
-            text = Path(path).read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise ConfigError(source, "", "file not found") from None
-        except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
-            raise ConfigError(source, "", f"cannot read: {exc.__class__.__name__}") from None
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(source, "", f"not valid TOML: {exc}") from None
+    raw = read_toml(path, text)
     raw.setdefault("name", Path(source).stem)
     for item in overrides or []:
         apply_override(raw, item)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from nlmpc_mj import robot, unicycle
-from nlmpc_mj.config import ExperimentConfig
+from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.plants.mujoco_plant import MujocoPlant
 
 Segment = tuple[float, float, float]

@@ -35,16 +35,15 @@ from __future__ import annotations
 
 import itertools
 import math
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from nlmpc_mj.config_load import apply_override, config_from_dict, load_config
+from nlmpc_mj.config.experiments import resolve_experiment
+from nlmpc_mj.config.load import apply_override, config_from_dict, load_config, read_toml
 from nlmpc_mj.errors import ConfigError
-from nlmpc_mj.experiments import resolve_experiment
 
 DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std")}
 TOP_KEYS = {
@@ -186,12 +185,7 @@ def load_sweep(path: str | Path) -> Sweep:
     """Read and validate a sweep file; every key is checked against a real config before any trial."""
     path = Path(path)
     source = str(path)
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(source, "", "file not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(source, "", f"not valid TOML: {exc}") from None
+    raw = read_toml(path)
     unknown = sorted(set(raw) - TOP_KEYS)
     if unknown:
         raise ConfigError(source, unknown[0], f"unknown key; valid keys: {', '.join(sorted(TOP_KEYS))}")
@@ -431,7 +425,7 @@ def _margin(raw: dict[str, Any], source: str) -> dict[str, MarginSpec]:
 def _check_keys(sweep: Sweep) -> None:
     """Apply every override a trial can receive to the base config, so that bad keys fail now."""
     source = str(sweep.source)
-    base_raw = tomllib.loads(sweep.base.read_text(encoding="utf-8"))
+    base_raw = read_toml(sweep.base)
     base_raw.setdefault("name", sweep.base.stem)
     probes: list[tuple[str, dict[str, Any]]] = [("set", sweep.common)]
     probes += [(f"controllers.{n}", o) for n, o in sweep.controllers.items()]
@@ -479,7 +473,7 @@ def _check_draws(sweep: Sweep) -> None:
     if not sweep.montecarlo:
         return
     source = str(sweep.source)
-    base_raw = tomllib.loads(sweep.base.read_text(encoding="utf-8"))
+    base_raw = read_toml(sweep.base)
     base_raw.setdefault("name", sweep.base.stem)
     first = next(iter(sweep.controllers))
     for trial in (t for t in trials(sweep) if t.level == "montecarlo" and t.controller == first):

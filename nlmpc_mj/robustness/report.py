@@ -3,14 +3,14 @@ CVaR, spread across replicates, paired comparisons, plots."""
 
 from __future__ import annotations
 
-import io
 from collections import defaultdict
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from nlmpc_mj.stats import (
+from nlmpc_mj.robustness.spec import Sweep, linked
+from nlmpc_mj.robustness.stats import (
     CHAOTIC_CV,
     bootstrap_interval,
     coefficient_of_variation,
@@ -18,7 +18,6 @@ from nlmpc_mj.stats import (
     paired_difference_interval,
     wilson_interval,
 )
-from nlmpc_mj.sweep_config import Sweep, linked
 
 
 def cvar(values: np.ndarray, alpha: float = 0.9) -> float:
@@ -227,6 +226,8 @@ def figures(sweep: Sweep, rows: list[dict[str, Any]]) -> dict[str, bytes]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from nlmpc_mj.outputs.figure import png_bytes
+
     out: dict[str, bytes] = {}
     keys = [linked(k)[0] for k in sweep.grid]
     grid_rows = [r for r in rows if r["level"] != "montecarlo"]
@@ -267,7 +268,7 @@ def figures(sweep: Sweep, rows: list[dict[str, Any]]) -> dict[str, bytes]:
         axes[0].set_ylim(-0.05, 1.05)
         axes[0].legend(fontsize=8)
         fig.suptitle(f"{sweep.name}: {key}")
-        out[f"{key.rsplit('.', 1)[-1]}.png"] = _png(fig)
+        out[f"{key.rsplit('.', 1)[-1]}.png"] = png_bytes(fig)
     elif len(keys) == 2 and all(np.isfinite(_num(r[k])) for r in grid_rows for k in keys):
         a, b = keys
         xs = sorted({_num(r[a]) for r in grid_rows})
@@ -288,18 +289,9 @@ def figures(sweep: Sweep, rows: list[dict[str, Any]]) -> dict[str, bytes]:
             ax.set_xlabel(a.rsplit(".", 1)[-1])
             ax.set_ylabel(b.rsplit(".", 1)[-1])
         fig.colorbar(im, ax=axes[0].tolist(), label="log10 median integrated error")
-        out["heatmap.png"] = _png(fig)
+        out["heatmap.png"] = png_bytes(fig)
     return out
 
 
 def _num(value: Any) -> float:
     return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else float("nan")
-
-
-def _png(fig) -> bytes:
-    import matplotlib.pyplot as plt
-
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=100)
-    plt.close(fig)
-    return buffer.getvalue()

@@ -11,15 +11,14 @@ checks the nominal value and the range end first: a search that passes at the en
 
 from __future__ import annotations
 
-import io
 import json
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from nlmpc_mj.stats import wilson_interval
-from nlmpc_mj.sweep import run_trial
-from nlmpc_mj.sweep_config import MarginSpec, Sweep, Trial, linked, margin_replicates, toml_literal
+from nlmpc_mj.robustness.runner import run_trial
+from nlmpc_mj.robustness.spec import MarginSpec, Sweep, Trial, linked, margin_replicates, toml_literal
+from nlmpc_mj.robustness.stats import wilson_interval
 
 
 @dataclass(frozen=True)
@@ -274,6 +273,8 @@ def margins_figure(sweep: Sweep, margins: list[Margin]) -> bytes:
     import matplotlib.pyplot as plt
     import numpy as np
 
+    from nlmpc_mj.outputs.figure import png_bytes
+
     keys = list(sweep.margin)
     controllers = list(sweep.controllers)
     fig, ax = plt.subplots(figsize=(10, 0.6 * len(keys) * len(controllers) + 1.5), layout="constrained")
@@ -303,7 +304,4 @@ def margins_figure(sweep: Sweep, margins: list[Margin]) -> bytes:
         fontsize=9,
     )
     ax.legend(fontsize=8)
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=100)
-    plt.close(fig)
-    return buffer.getvalue()
+    return png_bytes(fig)

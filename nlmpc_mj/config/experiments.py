@@ -12,10 +12,9 @@ DEFAULT_EXPERIMENT = "mujoco/fig07_exponential"
 
 def experiments_root() -> Path:
     """The experiments folder: inside the installed package, or beside it in a source checkout."""
-    packaged = Path(__file__).resolve().parent / "experiments"
-    if packaged.is_dir():
-        return packaged
-    return Path(__file__).resolve().parent.parent / "experiments"
+    package = Path(__file__).resolve().parent.parent
+    packaged = package / "experiments"
+    return packaged if packaged.is_dir() else package.parent / "experiments"
 
 
 def list_experiments() -> dict[str, Path]:

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from nlmpc_mj.errors import OutputError
-from nlmpc_mj.sweep_config import Sweep, Trial, linked
+from nlmpc_mj.robustness.spec import Sweep, Trial, linked
 
 METRIC_COLUMNS = [
     "status",
@@ -69,9 +69,9 @@ def run_trial(base: str, overrides: list[str], trial: dict[str, Any], bound: flo
         bound: The pass criterion's final position error in [m].
         rrd: Path of a recording to write, or None.
     """
-    from nlmpc_mj.config_load import load_config
+    from nlmpc_mj.config.load import load_config
     from nlmpc_mj.loop import run_experiment
-    from nlmpc_mj.sweep_config import PassCriterion
+    from nlmpc_mj.robustness.spec import PassCriterion
 
     row: dict[str, Any] = {k: trial[k] for k in ("index", "controller", "level", "seed")}
     row["replicate"] = trial.get("replicate", 0)

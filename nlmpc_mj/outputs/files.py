@@ -92,7 +92,7 @@ def write_outputs(result: Result, out_dir: Path, figure: bool = True) -> list[Pa
         write_atomic(out_dir / name, data)
         written.append(out_dir / name)
     if figure:
-        from nlmpc_mj.figure import figure_png
+        from nlmpc_mj.outputs.figure import figure_png
 
         write_atomic(out_dir / "figure.png", figure_png(result))
         written.append(out_dir / "figure.png")

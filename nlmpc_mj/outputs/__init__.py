@@ -1,0 +1,1 @@
+"""What a run writes: output folders, atomic files, metrics.json, trajectory.csv and figures."""
