@@ -1,0 +1,82 @@
+"""The config reference: docs/config.md is the generator's current output and documents every field."""
+
+import dataclasses
+import typing
+from pathlib import Path
+
+from nlmpc_mj.config import reference
+from nlmpc_mj.config.schema import ExperimentConfig
+
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "config.md"
+
+
+def _rows(text: str) -> list[str]:
+    return [line for line in text.splitlines() if line.startswith("| `")]
+
+
+def _row(text: str, key: str, doc: str = "") -> str:
+    """The first table row of ``key`` whose meaning contains ``doc``."""
+    matches = [r for r in _rows(text) if r.startswith(f"| `{key}` |") and doc.replace("|", "\\|") in r]
+    assert matches, f"no row for {key!r} with {doc!r}"
+    return matches[0]
+
+
+def _all_fields(cls: type, prefix: str = "") -> list[tuple[str, dataclasses.Field, bool]]:
+    """(dotted key, field, holds a nested table) for every field of every dataclass under ``cls``."""
+    hints = typing.get_type_hints(cls)
+    out = []
+    for f in dataclasses.fields(cls):
+        key = f"{prefix}{f.name}"
+        args = typing.get_args(hints[f.name]) or (hints[f.name],)
+        tables = [a for a in args if dataclasses.is_dataclass(a)]
+        out.append((key, f, bool(tables)))
+        for table in tables:
+            out += _all_fields(table, key + ".")
+    return out
+
+
+def test_committed_reference_is_current():
+    assert DOCS.read_text(encoding="utf-8") == reference.render(), (
+        f"docs/config.md is out of date with nlmpc_mj/config/schema.py; regenerate it with: {reference.COMMAND}"
+    )
+
+
+def test_every_field_appears_with_its_doc():
+    text = reference.render()
+    fields = _all_fields(ExperimentConfig)
+    assert len(fields) > 50
+    for key, f, nested in fields:
+        doc = " ".join(f.metadata.get("doc", "").split())
+        if nested:
+            # a table: a heading of its own, its doc in the text under it
+            assert f"## `[{key}]" in text, key
+            assert doc.replace("|", "\\|") in text, key
+        else:
+            _row(text, key, doc)
+
+
+def test_spot_check_u_bounds_default_and_unit():
+    row = _row(reference.render(), "controller.u_bounds")
+    cells = [c.strip() for c in row.strip("|").split(" | ")]
+    assert cells[0] == "`controller.u_bounds`"
+    assert cells[1] == "[float, float]"
+    assert cells[2] == "`[-2.0, 2.0]`"  # (-2.0, 2.0) as TOML writes it
+    assert "[m/s]" in cells[4]
+    assert ExperimentConfig().controller.u_bounds == (-2.0, 2.0)
+
+
+def test_variants_nested_and_optional_tables():
+    text = reference.render()
+    assert '## `[reference] with type = "circle"`' in text
+    assert "`reference.radius` | float | `0.2` | > 0 |" in text
+    assert "## `[plant.mismatch.push]`" in text and "Optional: absent unless given." in text
+    assert "`plant.mismatch.floor_slope`" in _row(text, "plant.mismatch.floor_slope", "[deg]")
+    assert "`1.0` | 3x3: a number (times I)" in _row(text, "controller.Q")
+
+
+def test_cli_prints_or_writes(tmp_path, capsys):
+    assert reference.main([]) == 0
+    assert capsys.readouterr().out == reference.render()
+    out = tmp_path / "config.md"
+    assert reference.main(["--out", str(out)]) == 0
+    assert out.read_text(encoding="utf-8") == reference.render()
