@@ -2,14 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
+from paths import PAPER
 
 from nlmpc_mj import load_config
-
-ROOT = Path(__file__).resolve().parent.parent
-PAPER = ROOT / "experiments" / "paper"
 
 
 @pytest.fixture

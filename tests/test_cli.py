@@ -5,16 +5,14 @@ import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from paths import EXPERIMENTS, PAPER
 
 from nlmpc_mj.cli import main
 from nlmpc_mj.config.experiments import list_experiments
 from nlmpc_mj.outputs.files import TRAJECTORY_COLUMNS
-
-PAPER = Path(__file__).resolve().parent.parent / "experiments" / "paper"
 
 
 def cli(*args, cwd):
@@ -130,7 +128,7 @@ def test_output_path_that_is_a_file(tmp_path, capsys):
 def test_list_names_every_experiment_file(capsys):
     assert main(["list"]) == 0
     listed = {line.split()[0] for line in capsys.readouterr().out.splitlines()}
-    on_disk = {f"{p.parent.name}/{p.stem}" for p in PAPER.parent.glob("*/*.toml")}
+    on_disk = {f"{p.parent.name}/{p.stem}" for p in EXPERIMENTS.glob("*/*.toml")}
     assert on_disk <= listed
     assert set(list_experiments()) == listed
 

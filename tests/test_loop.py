@@ -1,16 +1,13 @@
 """The closed loop: its wall time split into physics, solver and the rest; solves called through buffers."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from paths import MUJOCO
 
 from nlmpc_mj import load_config, run_experiment
 from nlmpc_mj.controllers import make_controller
 from nlmpc_mj.controllers.solvers import BufferedCall
 from nlmpc_mj.references import make_reference
-
-MUJOCO = Path(__file__).resolve().parent.parent / "experiments" / "mujoco"
 
 
 def check_split(metrics, parts):

@@ -5,11 +5,11 @@ achieved velocities, actuator forces and wheel slip from MuJoCo after every 2 ms
 """
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
+from paths import MUJOCO
 
 from nlmpc_mj import load_config, robot, run_experiment
 from nlmpc_mj.plants import make_plant
@@ -24,7 +24,6 @@ W_TOL = 0.1
 CREEP = 0.02
 """Wheel slip [m/s] below which a wheel grips: above the creep of MuJoCo's soft contacts under a rolling wheel
 (docs/robot_limits.md has the measured slips)."""
-EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments" / "mujoco"
 LIMITS = robot.limits()
 DU, DW = LIMITS.du_max(DT)
 
@@ -187,7 +186,7 @@ def test_fig07_feasible_is_smooth_in_the_chassis_mass():
     """
     errors = []
     for scale in (1.0, 1.001, 1.01):
-        cfg = load_config(EXPERIMENTS / "fig07_feasible.toml", [f"plant.mismatch.chassis_mass_scale={scale}"])
+        cfg = load_config(MUJOCO / "fig07_feasible.toml", [f"plant.mismatch.chassis_mass_scale={scale}"])
         result = run_experiment(cfg)
         assert result.metrics["status"] == "completed"
         errors.append(result.metrics["integrated_error"])

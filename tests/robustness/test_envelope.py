@@ -12,15 +12,14 @@ Two controllers: the paper's exponential-weight NLMPC (its bounds ask for about 
 robot has) and the feasible NLMPC (input-rate and lateral-acceleration bounds from the robot's limits).
 """
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from paths import MUJOCO
 
 from nlmpc_mj import load_config, run_experiment
 from nlmpc_mj.robustness.spec import DEFAULT_INITIAL_STATE_STD, PassCriterion
 
-FIG07 = Path(__file__).resolve().parents[2] / "experiments" / "mujoco" / "fig07_exponential.toml"
+FIG07 = MUJOCO / "fig07_exponential.toml"
 CRITERION = PassCriterion(0.05)
 M = "plant.mismatch."
 REPLICATES = 5

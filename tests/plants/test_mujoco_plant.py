@@ -1,14 +1,11 @@
 """The MuJoCo plant: each mismatch key does what it says, failures end the run, closed loops work."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from paths import MUJOCO
 
 from nlmpc_mj import load_config, robot, run_experiment
 from nlmpc_mj.plants.mujoco_plant import MujocoPlant
-
-MUJOCO = Path(__file__).resolve().parent.parent / "experiments" / "mujoco"
 
 
 def plant(*overrides, initial=(0.0, 0.0, 0.0), seed=0):

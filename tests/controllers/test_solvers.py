@@ -2,10 +2,9 @@
 the QP solver choice; the single-call sample function; compiled and interpreted Hessians agree;
 failure handling is unchanged."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from paths import PAPER
 
 from nlmpc_mj import load_config, run_experiment
 from nlmpc_mj.controllers import compiled, make_controller
@@ -33,11 +32,7 @@ def test_fast_solver_reaches_the_ipopt_closed_loop(paper_config, stem, overrides
     assert fast.metrics["solver_failures"] == 0
 
 
-PAPER_NLMPC = sorted(
-    path.stem
-    for path in (Path(__file__).resolve().parent.parent / "experiments" / "paper").glob("*.toml")
-    if load_config(path).controller.type == "nlmpc"
-)
+PAPER_NLMPC = sorted(path.stem for path in PAPER.glob("*.toml") if load_config(path).controller.type == "nlmpc")
 
 
 @pytest.mark.parametrize("stem", PAPER_NLMPC)

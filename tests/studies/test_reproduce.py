@@ -1,13 +1,11 @@
 """Every paper experiment's outcome is the one stated in experiments/paper/reproduction.md."""
 
 import re
-from pathlib import Path
 
 import pytest
+from paths import REPRODUCTION as COMMITTED
 
 from nlmpc_mj.studies.reproduce import evaluate_claims, run_paper
-
-COMMITTED = Path(__file__).resolve().parent.parent / "experiments" / "paper" / "reproduction.md"
 
 
 @pytest.fixture(scope="module")
