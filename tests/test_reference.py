@@ -5,7 +5,7 @@ import typing
 from pathlib import Path
 
 from nlmpc_mj.config import reference
-from nlmpc_mj.config.schema import ExperimentConfig
+from nlmpc_mj.config.schema import ControllerConfig, ExperimentConfig
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "config.md"
 
@@ -62,7 +62,8 @@ def test_spot_check_u_bounds_default_and_unit():
     assert cells[1] == "[float, float]"
     assert cells[2] == "`[-2.0, 2.0]`"  # (-2.0, 2.0) as TOML writes it
     assert "[m/s]" in cells[4]
-    assert ExperimentConfig().controller.u_bounds == (-2.0, 2.0)
+    default = {f.name: f.default for f in dataclasses.fields(ControllerConfig)}["u_bounds"]
+    assert default == (-2.0, 2.0)
 
 
 def test_variants_nested_and_optional_tables():

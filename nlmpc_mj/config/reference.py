@@ -115,8 +115,8 @@ def _default(f: dataclasses.Field[Any]) -> str:
         value = f.default
     elif f.default_factory is not dataclasses.MISSING:
         value = f.default_factory()
-    else:
-        return "required"
+    else:  # the loader fills it in from other keys, as its doc says
+        return "resolved at load"
     if value is None:
         return "absent"
     if "matrix" in f.metadata:
@@ -128,7 +128,7 @@ def _constraints(meta: typing.Mapping[str, Any]) -> str:
     """The validation hints kept beside a field's doc, in words."""
     words = []
     for name, value in meta.items():
-        if name == "doc":
+        if name in ("doc", "words"):
             continue
         if name == "positive" and value:
             words.append("> 0")
@@ -186,6 +186,8 @@ def sections(cls: type = ExperimentConfig, table: str = "", title: str | None = 
         if not doc and f.name == "type" and selector is not None:
             doc = f"Selects this variant of `[{table}]`."
         kind = "matrix" if "matrix" in f.metadata else _type_name(hints[f.name])
+        for word in f.metadata.get("words", ()):  # strings the loader resolves to a value of the type
+            kind += f" \\| {json.dumps(word)}"
         keys.append(Key(key, kind, _default(f), _constraints(f.metadata), _cell(doc)))
     yield Section(table, title or (f"[{table}]" if table else "top level"), _summary(cls), tuple(keys))
     for key, f, variants in nested:
@@ -218,8 +220,9 @@ def render() -> str:
         "in `nlmpc_mj/config/schema.py` (`tests/test_reference.py` fails when this page and the code",
         "disagree). A key is written in its table (`[controller]`, then `u_bounds = [-1.0, 1.0]`) or",
         "dotted on the command line (`--set controller.u_bounds=[-1.0,1.0]`). Unknown keys, wrong types",
-        "and values outside the constraints are errors at load time. *absent*: no value unless one is",
-        "given (TOML has no null); where the meaning names a default, it is resolved at load time.",
+        "and values outside the constraints are errors at load time. Defaults: *absent* means no value",
+        "unless one is given (TOML has no null), and the meaning says what that means; *resolved at load*",
+        "means the default depends on other keys and the loader fills it in, as the meaning says.",
         "",
         "Sweep files (`nlmpc-mj sweep`, `nlmpc-mj margin`) have keys of their own: see",
         '[robustness.md, Sweep files](robustness.md#sweep-files). The `"robot"` values of',
