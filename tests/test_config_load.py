@@ -198,3 +198,136 @@ def test_qp_solver_defaults_daqp_for_the_nlmpc_and_qrqp_for_the_linearised_mpc()
     assert (
         load_config("l.toml", [*linearised, 'controller.qp_solver="daqp"'], text=MINIMAL).controller.qp_solver == "daqp"
     )
+
+
+def test_unknown_top_level_key_lists_the_tables_too():
+    with pytest.raises(ConfigError) as info:
+        load_config("bad.toml", ["bogus=1"], text=MINIMAL)
+    assert info.value.key == "bogus"
+    assert info.value.problem == (
+        "unknown key; valid keys: controller, description, duration, initial_input, initial_state, name, plant, "
+        "reference, seed"
+    )
+
+
+@pytest.mark.parametrize(
+    ("overrides", "key", "problem"),
+    [
+        (["controller.horizn=5"], "controller.horizn", "unknown key; valid keys: P, Q, R, astolfi_k"),
+        (["plant.mismatch.mass=2.0"], "plant.mismatch.mass", "unknown key; valid keys: actuation_delay"),
+        (['controller.dt="0.1"'], "controller.dt", "expected a number, got '0.1'"),
+        (["initial_state=1.0"], "initial_state", "expected a list of 3 numbers, got 1.0"),
+        (["controller.u_bounds=[-1.0, 0.0, 1.0]"], "controller.u_bounds", "expected a list of 2 numbers, got [-1.0"),
+        (["controller.weight_growth=true"], "controller.weight_growth", "expected a number, got True"),
+        (["controller.dt.x=1"], "controller.dt", "expected a number, got {'x': 1}"),
+    ],
+)
+def test_the_measured_bad_inputs_keep_their_messages(overrides, key, problem):
+    """The cases of docs/config_validation.md not covered above."""
+    with pytest.raises(ConfigError) as info:
+        load_config("bad.toml", overrides, text=MINIMAL)
+    assert (info.value.source, info.value.key) == ("bad.toml", key)
+    assert info.value.problem.startswith(problem)
+
+
+def test_a_bad_set_names_the_set():
+    with pytest.raises(ConfigError) as info:
+        load_config("bad.toml", ["controller.dt"], text=MINIMAL)
+    assert (info.value.source, info.value.key) == ("--set", "controller.dt")
+    assert info.value.problem == "expected KEY=VALUE, e.g. controller.dt=0.1"
+
+
+def test_the_first_problem_is_reported_in_the_order_of_the_checks():
+    # Both dt (not a multiple of the plant step) and du_max = "robot" at that dt are wrong: dt is reported,
+    # as before the robot limits moved out of the resolved type.
+    with pytest.raises(ConfigError) as info:
+        load_config("bad.toml", ['controller.du_max="robot"', "controller.dt=0.0015"], text=MINIMAL)
+    assert info.value.key == "controller.dt"
+
+
+# Optional fields whose None is a meaning the user gives, not a default still to resolve.
+MEANINGFUL_NONE = {
+    "ControllerConfig": {
+        "du_max": "no rate bound",
+        "lateral_accel_max": "no bound",
+        "position_box": "no box",
+        "line_search_steps": "the QP solver's own count (and qrqp's own in the retry)",
+    },
+    "MismatchConfig": {
+        "wheel_torque_limit": "nominal",
+        "wheel_friction": "nominal",
+        "castor_friction": "frictionless",
+        "push": "no push",
+    },
+}
+
+
+def _config_classes():
+    from nlmpc_mj.config import schema
+
+    return [
+        schema.ExperimentConfig,
+        schema.ControllerConfig,
+        schema.PlantConfig,
+        schema.MismatchConfig,
+        schema.PushConfig,
+        *schema.REFERENCE_TYPES.values(),
+    ]
+
+
+@pytest.mark.parametrize("cls", _config_classes(), ids=lambda c: c.__name__)
+def test_resolved_types_carry_no_unresolved_none_and_no_load_time_words(cls):
+    import types
+    import typing
+
+    allowed = MEANINGFUL_NONE.get(cls.__name__, {})
+    for name, hint in typing.get_type_hints(cls).items():
+        members = typing.get_args(hint) if typing.get_origin(hint) in (typing.Union, types.UnionType) else (hint,)
+        if type(None) in members:
+            assert name in allowed, f"{cls.__name__}.{name}: {hint}"
+        for member in members:
+            if typing.get_origin(member) is typing.Literal:
+                assert "robot" not in typing.get_args(member), f"{cls.__name__}.{name}: {hint}"
+
+
+def test_the_fields_resolved_at_load_time_are_plain_numbers():
+    import typing
+
+    from nlmpc_mj.config.schema import ControllerConfig, PlantConfig
+
+    assert typing.get_type_hints(ControllerConfig)["dt"] is float
+    assert typing.get_type_hints(ControllerConfig)["control_horizon"] is int
+    assert typing.get_type_hints(PlantConfig)["timestep"] is float
+    cfg = load_config("minimal.toml", text=MINIMAL)
+    assert type(cfg.controller.dt) is float and type(cfg.controller.control_horizon) is int
+    assert type(cfg.plant.timestep) is float
+    assert load_config("m.toml", ['plant.type="mujoco"'], text=MINIMAL).plant.timestep == 0.002
+
+
+def test_configs_built_by_hand_must_give_the_resolved_fields():
+    from nlmpc_mj.config.schema import ControllerConfig, ExperimentConfig, PlantConfig
+
+    with pytest.raises(TypeError, match="'dt' and 'control_horizon'"):
+        ControllerConfig()
+    with pytest.raises(TypeError, match="'timestep'"):
+        PlantConfig()
+    with pytest.raises(TypeError, match="'controller' and 'plant'"):
+        ExperimentConfig()
+    ctrl = ControllerConfig(dt=0.2, prediction_horizon=6, control_horizon=4)
+    cfg = ExperimentConfig(controller=ctrl, plant=PlantConfig(timestep=0.001))
+    assert (cfg.control_dt, cfg.controller.m) == (0.2, 4)
+    assert cfg == load_config(
+        "experiment.toml",
+        ["controller.prediction_horizon=6", "controller.control_horizon=4", 'name="experiment"'],
+        text="",
+    )
+
+
+def test_field_metadata_keeps_the_doc_and_the_hints():
+    import dataclasses
+
+    from nlmpc_mj.config.schema import ControllerConfig
+
+    meta = {f.name: f.metadata for f in dataclasses.fields(ControllerConfig)}
+    assert meta["dt"]["doc"].startswith("Sample time in [s]") and meta["dt"]["positive"]
+    assert meta["du_max"]["words"] == ("robot",) and meta["Q"]["matrix"] == 3

@@ -14,6 +14,7 @@ def test_evaluates_vectorised():
 
 def test_constant_broadcasts():
     assert compile_expression("0.2")(np.zeros(4)).shape == (4,)
+    assert compile_expression("2")(np.zeros(3)).tolist() == [2.0, 2.0, 2.0]  # an integer constant, as a float
 
 
 @pytest.mark.parametrize(

@@ -74,7 +74,7 @@ def _check(node: ast.AST, text: str) -> None:
 
 
 def _eval(node: ast.AST, t: np.ndarray) -> np.ndarray:
-    if isinstance(node, ast.Constant):
+    if isinstance(node, ast.Constant) and isinstance(node.value, int | float):  # the only constants _check allows
         return np.asarray(float(node.value))
     if isinstance(node, ast.Name):
         return t if node.id == "t" else np.asarray(_CONSTANTS[node.id])

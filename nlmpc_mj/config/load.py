@@ -7,28 +7,34 @@ what would be valid.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import re
 import tomllib
 import types
 import typing
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NoReturn, TypeVar
 
 import numpy as np
 
 from nlmpc_mj import robot
 from nlmpc_mj.config.expression import ExpressionError, compile_expression
 from nlmpc_mj.config.schema import (
+    MPC_TYPES,
     REFERENCE_TYPES,
     ControllerConfig,
     ExperimentConfig,
     MismatchConfig,
     PlantConfig,
+    ReferenceConfig,
 )
 from nlmpc_mj.errors import ConfigError
 
-_NESTED = {"controller": ControllerConfig, "plant": PlantConfig}
+T = TypeVar("T")
+Fail = Callable[[str], NoReturn]
+"""Raises the ConfigError of one key with the problem given."""
 _NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
 MAX_PLANT_STEPS = 1e8
 """Largest number of plant steps a run may take."""
@@ -96,24 +102,62 @@ def apply_override(raw: dict[str, Any], item: str) -> None:
 
 
 def config_from_dict(raw: dict[str, Any], source: str) -> ExperimentConfig:
-    """Build and cross-check an :class:`ExperimentConfig` from a parsed TOML dict."""
+    """Build, resolve and cross-check an :class:`ExperimentConfig` from a parsed TOML dict.
+
+    Defaults that depend on other keys are filled in before the dataclasses are built (they are
+    required fields there); the cross-field checks then run on the built config, in this order.
+    """
     raw = dict(raw)
-    given = raw.get("controller", {})
-    qp_solver_given = isinstance(given, dict) and "qp_solver" in given
-    nested: dict[str, Any] = {}
-    for name, cls in _NESTED.items():
-        nested[name] = _build(cls, _table(raw.pop(name, {}), name, source), name, source)
-    ref_raw = _table(raw.pop("reference", {}), "reference", source)
-    ref_type = ref_raw.get("type", "setpoint")
+    words: dict[str, str] = {}
+    controller_raw = _table(raw.pop("controller", {}), "controller", source)
+    controller = _values(ControllerConfig, controller_raw, "controller", source, words)
+    plant_raw = _table(raw.pop("plant", {}), "plant", source)
+    plant = _build(PlantConfig, plant_raw, "plant", source, **_default_timestep(plant_raw))
+    controller.update(_controller_defaults(controller, plant, "qp_solver" in controller_raw))
+    reference = _build_reference(_table(raw.pop("reference", {}), "reference", source), source)
+    cfg = _build(
+        ExperimentConfig, raw, "", source, controller=ControllerConfig(**controller), plant=plant, reference=reference
+    )
+    for check in CHECKS:
+        check(cfg, source)
+    _check_lateral_accel_needs_mpc(cfg, words, source)
+    cfg = _resolve_robot_limits(cfg, words, source)
+    for check in LATE_CHECKS:
+        check(cfg, source)
+    return cfg
+
+
+def _default_timestep(plant_raw: dict[str, Any]) -> dict[str, Any]:
+    """plant.timestep: 0.002 s (physics) for MuJoCo, 0.001 s for the kinematic plant."""
+    if "timestep" in plant_raw:
+        return {}
+    return {"timestep": 0.002 if plant_raw.get("type") == "mujoco" else 0.001}
+
+
+def _controller_defaults(given: dict[str, Any], plant: PlantConfig, qp_solver_given: bool) -> dict[str, Any]:
+    """controller.dt (0.2 s for an MPC, the plant step for a feedback law), control_horizon (p), and
+    qp_solver qrqp for the linearised MPC (its solver before it honoured qp_solver)."""
+    kind = given.get("type", _default(ControllerConfig, "type"))
+    defaults: dict[str, Any] = {}
+    if "dt" not in given:
+        defaults["dt"] = 0.2 if kind in MPC_TYPES else plant.timestep
+    if "control_horizon" not in given:
+        defaults["control_horizon"] = given.get("prediction_horizon", _default(ControllerConfig, "prediction_horizon"))
+    if kind == "linearised" and not qp_solver_given:
+        defaults["qp_solver"] = "qrqp"
+    return defaults
+
+
+def _default(cls: type, name: str) -> Any:
+    return _fields(cls)[0][name].default
+
+
+def _build_reference(raw: dict[str, Any], source: str) -> ReferenceConfig:
+    ref_type = raw.get("type", "setpoint")
     if not isinstance(ref_type, str) or ref_type not in REFERENCE_TYPES:
         raise ConfigError(source, "reference.type", f"unknown type {ref_type!r}; valid: {', '.join(REFERENCE_TYPES)}")
-    nested["reference"] = _build(REFERENCE_TYPES[ref_type], ref_raw, "reference", source)
-    top = _build(ExperimentConfig, raw, "", source, skip=set(nested))
-    cfg = dataclasses.replace(top, **nested)
-    if cfg.controller.type == "linearised" and not qp_solver_given:
-        # The linearised MPC's solver before it honoured qp_solver; daqp stays the NLMPC's default.
-        cfg = dataclasses.replace(cfg, controller=dataclasses.replace(cfg.controller, qp_solver="qrqp"))
-    return _resolve(cfg, source)
+    reference: ReferenceConfig = _build(REFERENCE_TYPES[ref_type], raw, "reference", source)
+    return reference
 
 
 def _table(value: Any, key: str, source: str) -> dict[str, Any]:
@@ -122,9 +166,16 @@ def _table(value: Any, key: str, source: str) -> dict[str, Any]:
     return value
 
 
-def _build(cls: type, raw: dict[str, Any], prefix: str, source: str, skip: set[str] = frozenset()):
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.name not in skip}
-    hints = typing.get_type_hints(cls)
+def _build(cls: type[T], raw: dict[str, Any], prefix: str, source: str, **resolved: Any) -> T:
+    """``cls`` from a table's keys, with the already built or resolved values ``resolved``."""
+    return cls(**_values(cls, raw, prefix, source), **resolved)
+
+
+def _values(
+    cls: type, raw: dict[str, Any], prefix: str, source: str, words: dict[str, str] | None = None
+) -> dict[str, Any]:
+    """A table's values converted to the types of ``cls``; a ``words`` option goes into ``words`` instead."""
+    fields, hints = _fields(cls)
     unknown = sorted(set(raw) - set(fields))
     if unknown:
         key = f"{prefix}.{unknown[0]}" if prefix else unknown[0]
@@ -132,12 +183,29 @@ def _build(cls: type, raw: dict[str, Any], prefix: str, source: str, skip: set[s
     values = {}
     for name, value in raw.items():
         key = f"{prefix}.{name}" if prefix else name
-        values[name] = _convert(value, hints[name], fields[name].metadata, key, source)
-    return cls(**values)
+        meta = fields[name].metadata
+        converted = _convert(value, hints[name], meta, key, source)
+        if words is not None and isinstance(converted, str) and converted in meta.get("words", ()):
+            words[name] = converted
+        else:
+            values[name] = converted
+    return values
 
 
-def _convert(value: Any, hint: Any, meta: Any, key: str, source: str) -> Any:
-    def fail(problem: str) -> typing.NoReturn:
+@functools.cache
+def _fields(cls: type) -> tuple[dict[str, dataclasses.Field[Any]], dict[str, Any]]:
+    """A dataclass's fields, and the types a file may give for them: the type hint, or a field's ``words``
+    besides (get_type_hints is slow: once per class)."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    hints = typing.get_type_hints(cls)
+    for name, f in fields.items():
+        if "words" in f.metadata:
+            hints[name] = hints[name] | Literal[tuple(f.metadata["words"])]
+    return fields, hints
+
+
+def _convert(value: Any, hint: Any, meta: Mapping[str, Any], key: str, source: str) -> Any:
+    def fail(problem: str) -> NoReturn:
         raise ConfigError(source, key, problem)
 
     origin = typing.get_origin(hint)
@@ -160,7 +228,7 @@ def _convert(value: Any, hint: Any, meta: Any, key: str, source: str) -> Any:
             fail(f"{value!r} is not valid; valid: {' or '.join(_describe(m) for m in members)}")
         others = [_describe(m) for m in members if m is not alike[0]]
         fail(f"{problems[alike[0]]} (or {' or '.join(others)})")
-    if dataclasses.is_dataclass(hint):
+    if isinstance(hint, type) and dataclasses.is_dataclass(hint):
         return _build(hint, _table(value, key, source), key, source)
     if "matrix" in meta:
         return _matrix(value, int(meta["matrix"]), bool(meta.get("psd")), fail)
@@ -226,7 +294,7 @@ def _describe(hint: Any) -> str:
     return {float: "a number", int: "an integer", bool: "true or false", str: "a string"}.get(hint, "a table")
 
 
-def _number(value: Any, fail) -> float:
+def _number(value: Any, fail: Fail) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         fail(f"expected a number, got {value!r}")
     number = float(value)
@@ -235,7 +303,7 @@ def _number(value: Any, fail) -> float:
     return number
 
 
-def _check_number(value: float, meta: Any, fail) -> None:
+def _check_number(value: float, meta: Mapping[str, Any], fail: Fail) -> None:
     if "bound" in meta and abs(value) > meta["bound"]:
         fail(f"must be within +-{meta['bound']}, got {value!r}")
     if meta.get("positive") and not value > 0:
@@ -244,7 +312,7 @@ def _check_number(value: float, meta: Any, fail) -> None:
         fail(f"must be >= {meta['minimum']}, got {value!r}")
 
 
-def _matrix(value: Any, n: int, psd: bool, fail) -> tuple[tuple[float, ...], ...]:
+def _matrix(value: Any, n: int, psd: bool, fail: Fail) -> tuple[tuple[float, ...], ...]:
     if isinstance(value, int | float) and not isinstance(value, bool):
         rows = np.eye(n) * _number(value, fail)
     elif isinstance(value, list) and len(value) == n and all(not isinstance(v, list) for v in value):
@@ -261,81 +329,93 @@ def _matrix(value: Any, n: int, psd: bool, fail) -> tuple[tuple[float, ...], ...
     return tuple(tuple(float(v) for v in r) for r in rows)
 
 
-def _resolve(cfg: ExperimentConfig, source: str) -> ExperimentConfig:
-    if cfg.plant.timestep is None:
-        step = 0.002 if cfg.plant.type == "mujoco" else 0.001
-        cfg = dataclasses.replace(cfg, plant=dataclasses.replace(cfg.plant, timestep=step))
+# Cross-field checks: each raises ConfigError naming the key to change, in the order of CHECKS, then the
+# robot limits resolve, then LATE_CHECKS (the first problem found is the one reported).
+
+
+def _check_control_horizon(cfg: ExperimentConfig, source: str) -> None:
     ctrl = cfg.controller
-    if ctrl.dt is None:
-        ctrl = dataclasses.replace(ctrl, dt=0.2 if ctrl.is_mpc else cfg.plant.timestep)
-    if ctrl.control_horizon is None:
-        ctrl = dataclasses.replace(ctrl, control_horizon=ctrl.prediction_horizon)
     if ctrl.control_horizon > ctrl.prediction_horizon:
         raise ConfigError(
             source,
             "controller.control_horizon",
             f"must be <= prediction_horizon ({ctrl.prediction_horizon}), got {ctrl.control_horizon}",
         )
-    ratio = ctrl.dt / cfg.plant.timestep
+
+
+def _check_sample_time(cfg: ExperimentConfig, source: str) -> None:
+    """controller.dt is a whole number of plant steps."""
+    dt, step = cfg.controller.dt, cfg.plant.timestep
+    ratio = dt / step
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
-        raise ConfigError(
-            source,
-            "controller.dt",
-            f"must be a whole multiple of plant.timestep ({cfg.plant.timestep}), got {ctrl.dt}",
-        )
-    if ctrl.position_box is not None:
-        x0, x1, y0, y1 = ctrl.position_box
-        if not (x0 < x1 and y0 < y1):
-            raise ConfigError(source, "controller.position_box", "expected [x_min, x_max, y_min, y_max], min < max")
+        raise ConfigError(source, "controller.dt", f"must be a whole multiple of plant.timestep ({step}), got {dt}")
+
+
+def _check_position_box(cfg: ExperimentConfig, source: str) -> None:
+    box = cfg.controller.position_box
+    if box is not None and not (box[0] < box[1] and box[2] < box[3]):
+        raise ConfigError(source, "controller.position_box", "expected [x_min, x_max, y_min, y_max], min < max")
+
+
+def _check_bounds_contain_zero(cfg: ExperimentConfig, source: str) -> None:
+    """An MPC must always be allowed to stop."""
+    ctrl = cfg.controller
     for key, bounds in (("controller.u_bounds", ctrl.u_bounds), ("controller.w_bounds", ctrl.w_bounds)):
         if ctrl.is_mpc and not bounds[0] <= 0.0 <= bounds[1]:
             raise ConfigError(source, key, f"must contain 0 (stopping is always allowed), got {list(bounds)}")
+
+
+def _check_feedback_law_reference(cfg: ExperimentConfig, source: str) -> None:
+    """The feedback laws stabilise a setpoint; only the MPCs track."""
+    ctrl = cfg.controller
     if not ctrl.is_mpc and cfg.reference.type != "setpoint":
         raise ConfigError(
             source, "controller.type", f"{ctrl.type} stabilises a setpoint only; use reference.type = 'setpoint'"
         )
-    if cfg.duration < ctrl.dt:
-        raise ConfigError(source, "duration", f"must be at least one sample ({ctrl.dt} s)")
-    samples = cfg.duration / ctrl.dt
+
+
+def _check_duration(cfg: ExperimentConfig, source: str) -> None:
+    """The run is a whole number of samples, at least one."""
+    dt = cfg.controller.dt
+    if cfg.duration < dt:
+        raise ConfigError(source, "duration", f"must be at least one sample ({dt} s)")
+    samples = cfg.duration / dt
     if abs(samples - round(samples)) > 1e-9 * samples:
-        raise ConfigError(source, "duration", f"must be a whole number of samples of {ctrl.dt} s, got {cfg.duration}")
-    if cfg.duration / cfg.plant.timestep > MAX_PLANT_STEPS:
-        raise ConfigError(
-            source,
-            "plant.timestep",
-            f"duration / timestep must be <= {MAX_PLANT_STEPS:.0e} steps, got {cfg.plant.timestep}",
-        )
-    ctrl = _resolve_robot_limits(ctrl, source)
-    if (ctrl.prediction_horizon - 1) * math.log10(ctrl.weight_growth) > 300:
-        raise ConfigError(source, "controller.weight_growth", "weight_growth^(p-1) overflows; use a smaller value")
-    _check_mismatch(cfg, ctrl.dt, source)
-    if not _NAME.fullmatch(cfg.name):
-        raise ConfigError(
-            source, "name", f"must be letters, digits, '_', '-' or '.', not starting with '.', got {cfg.name!r}"
-        )
-    _check_reference(cfg, ctrl.prediction_horizon * ctrl.dt, source)
-    return dataclasses.replace(cfg, controller=ctrl)
+        raise ConfigError(source, "duration", f"must be a whole number of samples of {dt} s, got {cfg.duration}")
 
 
-def _resolve_robot_limits(ctrl: ControllerConfig, source: str) -> ControllerConfig:
-    """du_max and lateral_accel_max given as "robot": the nominal robot's limits as numbers (at ctrl.dt).
+def _check_plant_steps(cfg: ExperimentConfig, source: str) -> None:
+    step = cfg.plant.timestep
+    if cfg.duration / step > MAX_PLANT_STEPS:
+        raise ConfigError(
+            source, "plant.timestep", f"duration / timestep must be <= {MAX_PLANT_STEPS:.0e} steps, got {step}"
+        )
+
+
+def _check_lateral_accel_needs_mpc(cfg: ExperimentConfig, words: Mapping[str, str], source: str) -> None:
+    ctrl = cfg.controller
+    if (ctrl.lateral_accel_max is not None or "lateral_accel_max" in words) and not ctrl.is_mpc:
+        raise ConfigError(
+            source, "controller.lateral_accel_max", f"needs an MPC (nlmpc or linearised), not {ctrl.type}"
+        )
+
+
+def _resolve_robot_limits(cfg: ExperimentConfig, words: Mapping[str, str], source: str) -> ExperimentConfig:
+    """du_max and lateral_accel_max given as "robot": the nominal robot's limits as numbers (at dt).
 
     They are the robot's, not the plant's: the same numbers on the kinematic and the MuJoCo plant, and
     whatever the mismatch, so that a controller config means the same controller on both.
     """
-    if ctrl.lateral_accel_max is not None and not ctrl.is_mpc:
-        raise ConfigError(
-            source, "controller.lateral_accel_max", f"needs an MPC (nlmpc or linearised), not {ctrl.type}"
-        )
-    wanted = [key for key in ("du_max", "lateral_accel_max") if getattr(ctrl, key) == "robot"]
-    if not wanted:
-        return ctrl
+    if not words:
+        return cfg
+    ctrl = cfg.controller
     try:
         limits = robot.limits()
     except robot.RobotLimitsError as exc:
-        raise ConfigError(source, f"controller.{wanted[0]}", f"'robot' is not available: {exc}; give numbers") from None
+        key = f"controller.{next(iter(words))}"
+        raise ConfigError(source, key, f"'robot' is not available: {exc}; give numbers") from None
     values: dict[str, Any] = {}
-    if ctrl.du_max == "robot":
+    if "du_max" in words:
         du_max = limits.du_max(ctrl.dt)
         if min(du_max) <= 0:
             raise ConfigError(
@@ -346,14 +426,20 @@ def _resolve_robot_limits(ctrl: ControllerConfig, source: str) -> ControllerConf
                 "longer dt or numbers",
             )
         values["du_max"] = du_max
-    if ctrl.lateral_accel_max == "robot":
+    if "lateral_accel_max" in words:
         values["lateral_accel_max"] = limits.lateral_accel_max
-    return dataclasses.replace(ctrl, **values)
+    return dataclasses.replace(cfg, controller=dataclasses.replace(ctrl, **values))
 
 
-def _check_mismatch(cfg: ExperimentConfig, dt: float, source: str) -> None:
+def _check_weight_growth(cfg: ExperimentConfig, source: str) -> None:
+    ctrl = cfg.controller
+    if (ctrl.prediction_horizon - 1) * math.log10(ctrl.weight_growth) > 300:
+        raise ConfigError(source, "controller.weight_growth", "weight_growth^(p-1) overflows; use a smaller value")
+
+
+def _check_mismatch(cfg: ExperimentConfig, source: str) -> None:
     """Mismatch keys that need the physical plant, and delays that fit the sample time."""
-    mis = cfg.plant.mismatch
+    mis, dt = cfg.plant.mismatch, cfg.controller.dt
     if cfg.plant.type != "mujoco":
         nominal = MismatchConfig()
         for f in dataclasses.fields(mis):
@@ -372,17 +458,44 @@ def _check_mismatch(cfg: ExperimentConfig, dt: float, source: str) -> None:
             raise ConfigError(source, f"plant.mismatch.{key}", f"must be <= 1 s, got {getattr(mis, key)}")
 
 
-def _check_reference(cfg: ExperimentConfig, horizon: float, source: str) -> None:
+def _check_name(cfg: ExperimentConfig, source: str) -> None:
+    """The name becomes a directory name: no path separators, no leading dot."""
+    if not _NAME.fullmatch(cfg.name):
+        raise ConfigError(
+            source, "name", f"must be letters, digits, '_', '-' or '.', not starting with '.', got {cfg.name!r}"
+        )
+
+
+def _check_reference(cfg: ExperimentConfig, source: str) -> None:
     """Velocity-reference expressions must be finite over the run and the horizon after it."""
     ref = cfg.reference
     if ref.type != "velocity":
         return
-    t = np.linspace(0.0, cfg.duration + horizon, 2001)
+    t = np.linspace(0.0, cfg.duration + cfg.controller.prediction_horizon * cfg.controller.dt, 2001)
     for key in ("u_r", "w_r"):
         values = compile_expression(getattr(ref, key))(t)
         if not np.all(np.isfinite(values)):
             bad = t[~np.isfinite(values)][0]
             raise ConfigError(source, f"reference.{key}", f"is not finite at t = {bad:g} s")
+
+
+CHECKS: tuple[Callable[[ExperimentConfig, str], None], ...] = (
+    _check_control_horizon,
+    _check_sample_time,
+    _check_position_box,
+    _check_bounds_contain_zero,
+    _check_feedback_law_reference,
+    _check_duration,
+    _check_plant_steps,
+)
+"""Cross-field checks before the robot limits resolve (with lateral_accel_max's, which needs the words)."""
+LATE_CHECKS: tuple[Callable[[ExperimentConfig, str], None], ...] = (
+    _check_weight_growth,
+    _check_mismatch,
+    _check_name,
+    _check_reference,
+)
+"""Cross-field checks after the robot limits resolve."""
 
 
 def config_to_dict(cfg: Any) -> Any:

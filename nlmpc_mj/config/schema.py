@@ -2,6 +2,12 @@
 
 Configs are data (TOML). They are parsed and validated once, in :mod:`nlmpc_mj.config.load`; every
 other module receives these dataclasses and may trust them.
+
+These are the resolved types: a default that depends on other keys (the controller's ``dt`` and
+``control_horizon``, the plant's ``timestep``) has no default here, and the loader fills it in before it
+builds the dataclass; so does a word that the loader resolves to a number (``du_max = "robot"``). A
+``None`` left in a type means what its doc says (no bound, nominal friction...), never "not resolved yet".
+Built by hand, those fields are required keyword arguments.
 """
 
 from __future__ import annotations
@@ -23,8 +29,20 @@ def _eye(n: int, value: float) -> Matrix:
     return tuple(tuple(value if i == j else 0.0 for j in range(n)) for i in range(n))
 
 
+MPC_TYPES: tuple[ControllerType, ...] = ("nlmpc", "linearised")
+"""The predictive controllers: sampled at ``dt``, solving an optimisation."""
+
+
 def doc(text: str, **extra: object) -> dict[str, object]:
-    """Field metadata: the documentation string and validation hints used by the loader."""
+    """Field metadata: the documentation string and validation hints used by the loader.
+
+    The hints: ``positive`` (> 0), ``minimum`` (>=), ``bound`` (absolute value <=), each applied to every
+    number of the value; ``interval`` (a [lower, upper] pair, lower < upper); ``matrix`` (n: a scalar, a
+    diagonal or n rows of n in TOML) and ``psd`` (symmetric positive semi-definite); ``expression`` (a
+    formula in t, :mod:`nlmpc_mj.config.expression`); ``mujoco`` (needs ``plant.type = "mujoco"`` when not
+    nominal); ``words`` (strings the file may give instead of the value, which the loader resolves, so that
+    they are not in the type).
+    """
     return {"doc": text, **extra}
 
 
@@ -33,15 +51,15 @@ class ControllerConfig:
     """The controller: the paper's NLMPC, the linearised MPC, or one of the feedback laws."""
 
     type: ControllerType = field(default="nlmpc", metadata=doc("Which controller."))
-    dt: float | None = field(
-        default=None,
+    dt: float = field(
+        kw_only=True,
         metadata=doc(
             "Sample time in [s]. Default: 0.2 for MPC, the plant timestep for feedback laws.",
             positive=True,
         ),
     )
     prediction_horizon: int = field(default=10, metadata=doc("p, in samples.", minimum=1))
-    control_horizon: int | None = field(default=None, metadata=doc("m <= p, in samples. Default: p.", minimum=1))
+    control_horizon: int = field(kw_only=True, metadata=doc("m <= p, in samples. Default: p.", minimum=1))
     Q: Matrix = field(default=_eye(3, 1.0), metadata=doc("State error weight (3x3).", matrix=3, psd=True))
     P: Matrix = field(default=_eye(2, 0.0), metadata=doc("Input weight (2x2).", matrix=2, psd=True))
     R: Matrix = field(default=_eye(2, 0.1), metadata=doc("Input-change weight (2x2).", matrix=2, psd=True))
@@ -61,22 +79,24 @@ class ControllerConfig:
     w_bounds: tuple[float, float] = field(
         default=(-3.0, 3.0), metadata=doc("Turn rate bounds in [rad/s].", interval=True)
     )
-    du_max: tuple[float, float] | Literal["robot"] | None = field(
+    du_max: tuple[float, float] | None = field(
         default=None,
         metadata=doc(
             "Input-rate bounds |du(k+l)| per sample, [m/s, rad/s]; none if absent. 'robot': what the robot's "
             "nominal torque, inertia and grip allow in one sample of dt (nlmpc_mj.robot.limits; "
             "docs/robot_limits.md), resolved to numbers at load time, the same on either plant.",
             positive=True,
+            words=("robot",),
         ),
     )
-    lateral_accel_max: float | Literal["robot"] | None = field(
+    lateral_accel_max: float | None = field(
         default=None,
         metadata=doc(
             "Bound on |u w| in [m/s^2] (the centripetal acceleration) for every predicted input u(k+1) .. "
             "u(k+m); none if absent. 'robot': a share of the robot's lateral grip (nlmpc_mj.robot.limits), "
             "resolved to a number at load time. The linearised MPC imposes it linearised at u(k).",
             positive=True,
+            words=("robot",),
         ),
     )
     position_box: tuple[float, float, float, float] | None = field(
@@ -157,12 +177,12 @@ class ControllerConfig:
     @property
     def is_mpc(self) -> bool:
         """True for the predictive controllers (sampled at dt, solving an optimisation)."""
-        return self.type in ("nlmpc", "linearised")
+        return self.type in MPC_TYPES
 
     @property
     def m(self) -> int:
-        """The control horizon with its default resolved."""
-        return self.control_horizon if self.control_horizon is not None else self.prediction_horizon
+        """The control horizon m (the paper's name for ``control_horizon``)."""
+        return self.control_horizon
 
 
 @dataclass(frozen=True)
@@ -284,8 +304,8 @@ class PlantConfig:
         default="kinematic",
         metadata=doc("kinematic: the exact unicycle with zero-order hold; mujoco: the MJCF robot."),
     )
-    timestep: float | None = field(
-        default=None,
+    timestep: float = field(
+        kw_only=True,
         metadata=doc("Plant step in [s]. Default: 0.001 kinematic, 0.002 mujoco (physics).", positive=True),
     )
     mismatch: MismatchConfig = field(default_factory=MismatchConfig)
@@ -305,12 +325,11 @@ class ExperimentConfig:
         default=(0.1, 0.1), metadata=doc("u(k) before the first sample, [m/s, rad/s].")
     )
     seed: int = field(default=0, metadata=doc("Seed of every random draw of the run.", minimum=0))
-    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    controller: ControllerConfig = field(kw_only=True)
     reference: ReferenceConfig = field(default_factory=SetpointReference)
-    plant: PlantConfig = field(default_factory=PlantConfig)
+    plant: PlantConfig = field(kw_only=True)
 
     @property
     def control_dt(self) -> float:
-        """The controller's sample time in [s] (config_load resolves its default)."""
-        assert self.controller.dt is not None, "use nlmpc_mj.load_config, which resolves defaults"
+        """The controller's sample time in [s] (``controller.dt``)."""
         return self.controller.dt
