@@ -81,3 +81,13 @@ def test_cli_prints_or_writes(tmp_path, capsys):
     out = tmp_path / "config.md"
     assert reference.main(["--out", str(out)]) == 0
     assert out.read_text(encoding="utf-8") == reference.render()
+
+
+def test_sweep_file_keys_are_documented_where_the_reference_links():
+    from nlmpc_mj.robustness.spec import TOP_KEYS
+
+    assert "(robustness.md#sweep-files)" in reference.render()
+    page = (DOCS.parent / "robustness.md").read_text(encoding="utf-8")
+    section = page.split("## Sweep files", 1)[1].split("\n## ", 1)[0]
+    missing = [k for k in sorted(TOP_KEYS) if f"`{k}`" not in section and f"`[{k}]`" not in section]
+    assert not missing, f"docs/robustness.md, Sweep files, does not document {missing}"
