@@ -30,7 +30,9 @@ import casadi as ca
 try:  # POSIX: one process compiles a key while the others wait for it
     import fcntl
 except ImportError:  # pragma: no cover - Windows: concurrent builds of one key are wasted, not wrong
-    fcntl = None
+    _HAVE_FCNTL = False
+else:
+    _HAVE_FCNTL = True
 
 FLAGS = ("-fPIC", "-shared")
 DEFAULT_CFLAGS = "-O2"
@@ -136,7 +138,9 @@ def compile_function(function: ca.Function, with_jacobian: bool = False) -> Comp
         generator.add(function.jacobian())
     source = generator.dump()
     build = [*command, *flags, *FLAGS]
-    parts = [source, *build, _compiler_version(tuple(command)), ca.__version__, sys.platform, platform.machine()]
+    # casadi/__init__.pyi omits __version__, which casadi/__init__.py sets at import.
+    version: str = ca.__version__  # type: ignore[attr-defined]
+    parts = [source, *build, _compiler_version(tuple(command)), version, sys.platform, platform.machine()]
     key = hashlib.sha256("\0".join(parts).encode()).hexdigest()
     library = cache_dir() / f"{function.name()}_{key[:20]}.so"
     if _intact(library) and (cached := _load(function, library)) is not None:
@@ -147,9 +151,9 @@ def compile_function(function: ca.Function, with_jacobian: bool = False) -> Comp
             # not load (built elsewhere?) is rebuilt.
             if _intact(library) and (cached := _load(function, library)) is not None:
                 return Compiled(cached, compiled=True, cache_hit=True)
-            reason = _build(source, build, library, function.name())
-            if reason is not None:
-                return _fallback(function, reason)
+            failure = _build(source, build, library, function.name())
+            if failure is not None:
+                return _fallback(function, failure)
             try:
                 return Compiled(ca.external(function.name(), str(library)), compiled=True, cache_hit=False)
             except RuntimeError as exc:
@@ -214,7 +218,7 @@ def _locked(library: Path):
     """
     library.parent.mkdir(parents=True, exist_ok=True)
     handle = None
-    if fcntl is not None:
+    if _HAVE_FCNTL:
         try:
             handle = open(library.with_suffix(".lock"), "a")  # noqa: SIM115 - closed in finally
             fcntl.flock(handle, fcntl.LOCK_EX)

@@ -81,7 +81,7 @@ def build_nlp(cfg: ControllerConfig) -> NlpProblem:
     for l in range(1, p + 1):
         u_l = U[:, min(l, m) - 1]
         x_next = step(x, u_l)
-        if multiple:
+        if Xs is not None:  # multiple shooting
             g.append(Xs[:, l - 1] - x_next)
             lbg += [0.0] * NX
             ubg += [0.0] * NX

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -175,8 +176,10 @@ class BufferedCall:
         self._arg = np.zeros(function.size1_in(0))
         self._res = np.zeros(function.size1_out(0))
         self._buffer, self._eval = function.buffer()
-        self._buffer.set_arg(0, memoryview(self._arg))
-        self._buffer.set_res(0, memoryview(self._res))
+        # ``.data``: the arrays' memoryviews. The bindings take the byte size from the buffer itself;
+        # casadi.pyi declares it as a third argument, which the bindings reject.
+        self._buffer.set_arg(0, self._arg.data)  # type: ignore[call-arg]
+        self._buffer.set_res(0, self._res.data)  # type: ignore[call-arg]
 
     def __call__(self, z: np.ndarray) -> np.ndarray:
         """The output at ``z`` (a copy).
@@ -211,7 +214,8 @@ def solve_function(problem: NlpProblem, nlpsol: ca.Function) -> tuple[ca.Functio
     x0 = params[:NX]
     sol = nlpsol(x0=pb.guess(x0, plan), p=params, lbx=pb.lbx, ubx=pb.ubx, lbg=pb.lbg, ubg=pb.ubg)
     w, g = sol["x"], sol["g"]
-    gaps = [ca.MX(1, 1), pb.lbx - w, w - pb.ubx]
+    # numpy arrays minus MX are MX at run time (numpy's stubs say ndarray).
+    gaps: list[Any] = [ca.MX(1, 1), pb.lbx - w, w - pb.ubx]
     if g.numel():
         gaps += [pb.lbg - g, g - pb.ubg]
     X, U = pb.unpack(w, params)
