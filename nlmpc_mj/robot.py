@@ -10,6 +10,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
+
+import numpy as np
 
 from nlmpc_mj.errors import NlmpcMjError
 
@@ -56,8 +59,13 @@ MJCF_DIR = _mjcf_dir()
 SCENE = MJCF_DIR / "scene.xml"
 
 
-def wheel_speeds(u: float, w: float, radius: float = WHEEL_RADIUS, track: float = TRACK_WIDTH) -> tuple[float, float]:
-    """Left and right wheel speeds in [rad/s] for forward speed u [m/s] and turn rate w [rad/s]."""
+Speed = TypeVar("Speed", float, np.ndarray)
+"""A speed, or an array of speeds (elementwise)."""
+
+
+def wheel_speeds(u: Speed, w: Speed, radius: float = WHEEL_RADIUS, track: float = TRACK_WIDTH) -> tuple[Speed, Speed]:
+    """Left and right wheel speeds in [rad/s] for forward speed u [m/s] and turn rate w [rad/s] (numbers or
+    arrays of one shape)."""
     return (u - 0.5 * track * w) / radius, (u + 0.5 * track * w) / radius
 
 

@@ -13,7 +13,7 @@ def sinc(a: np.ndarray | float) -> np.ndarray:
     return np.sinc(np.asarray(a, dtype=float) / np.pi)
 
 
-def exact_step(state: np.ndarray, command: np.ndarray, h: float) -> np.ndarray:
+def exact_step(state: np.ndarray, command: np.ndarray, h: float | np.ndarray) -> np.ndarray:
     """Exact solution after ``h`` [s] with the input held constant (zero-order hold).
 
     Uses x+ = x + u h sinc(w h / 2) cos(th + w h / 2), which is regular at w = 0.
@@ -21,7 +21,7 @@ def exact_step(state: np.ndarray, command: np.ndarray, h: float) -> np.ndarray:
     Args:
         state: [x, y, theta], shape (3,) or (N, 3).
         command: [u, w], shape (2,) or (N, 2).
-        h: Time step in [s].
+        h: Time step in [s], or one per row, shape (N,).
     """
     state = np.asarray(state, dtype=float)
     command = np.asarray(command, dtype=float)

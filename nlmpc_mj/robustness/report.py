@@ -271,20 +271,28 @@ def figures(sweep: Sweep, rows: list[dict[str, Any]]) -> dict[str, bytes]:
         out[f"{key.rsplit('.', 1)[-1]}.png"] = png_bytes(fig)
     elif len(keys) == 2 and all(np.isfinite(_num(r[k])) for r in grid_rows for k in keys):
         a, b = keys
-        xs = sorted({_num(r[a]) for r in grid_rows})
-        ys = sorted({_num(r[b]) for r in grid_rows})
+        x_levels = sorted({_num(r[a]) for r in grid_rows})
+        y_levels = sorted({_num(r[b]) for r in grid_rows})
         fig, axes = plt.subplots(
             1, len(sweep.controllers), figsize=(4 * len(sweep.controllers), 3.6), squeeze=False, layout="constrained"
         )
         for ax, controller in zip(axes[0], sweep.controllers, strict=True):
-            img = np.full((len(ys), len(xs)), np.nan)
+            img = np.full((len(y_levels), len(x_levels)), np.nan)
             cells: dict[tuple[int, int], list[float]] = defaultdict(list)
             for r in grid_rows:
                 if r["controller"] == controller:
-                    cells[(ys.index(_num(r[b])), xs.index(_num(r[a])))].append(_num(r.get("integrated_error")))
+                    cells[(y_levels.index(_num(r[b])), x_levels.index(_num(r[a])))].append(
+                        _num(r.get("integrated_error"))
+                    )
             for (iy, ix), values in cells.items():  # the median over replicates
                 img[iy, ix] = np.log10(max(float(np.nanmedian(values)), 1e-6))
-            im = ax.imshow(img, origin="lower", aspect="auto", extent=[xs[0], xs[-1], ys[0], ys[-1]], cmap="viridis")
+            im = ax.imshow(
+                img,
+                origin="lower",
+                aspect="auto",
+                extent=[x_levels[0], x_levels[-1], y_levels[0], y_levels[-1]],
+                cmap="viridis",
+            )
             ax.set_title(controller, fontsize=9)
             ax.set_xlabel(a.rsplit(".", 1)[-1])
             ax.set_ylabel(b.rsplit(".", 1)[-1])

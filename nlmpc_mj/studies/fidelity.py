@@ -63,7 +63,7 @@ def command_profile(segments: list[Segment], h: float, ramp: float = RAMP) -> np
     boundaries = np.flatnonzero(np.any(held != starts, axis=1))
     for b in boundaries:
         before, after = starts[b], held[b]
-        k = np.arange(1, min(n, len(held) - b) + 1)[:, None]
+        k = np.arange(1, min(n, len(held) - int(b)) + 1)[:, None]
         out[b : b + len(k)] = before + (after - before) * k / n
     return out
 
