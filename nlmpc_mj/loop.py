@@ -15,7 +15,7 @@ from nlmpc_mj.loggers import Logger, NullLogger
 from nlmpc_mj.metrics import compute_metrics
 from nlmpc_mj.plants import Plant, make_plant
 from nlmpc_mj.references import Reference, make_reference
-from nlmpc_mj.result import ControlTrace, Result
+from nlmpc_mj.result import ControlTrace, Metrics, Result
 
 
 def run_experiment(
@@ -58,12 +58,13 @@ def simulate(
     every = round(cfg.control_dt / h)
     samples = round(cfg.duration / cfg.control_dt)
     control = ControlTrace()
-    times, poses = [np.zeros(1)], [plant.pose()[None, :]]
+    times: list[np.ndarray] = [np.zeros(1)]
+    poses: list[np.ndarray] = [plant.pose()[None, :]]
     status, reason = "completed", None
     delay = cfg.plant.mismatch.computation_delay
     overruns = 0
     physics = solver = 0.0
-    step_time = getattr(plant, "step_time", None)
+    step_time = plant.step_time
     start = time.perf_counter()
     try:
         logger.begin(cfg, reference, plant)  # set-up, like building plant and controller: not timed
@@ -116,18 +117,21 @@ def simulate(
     finally:
         wall = time.perf_counter() - start
         split = {"physics": physics, "solver": solver, "other": max(wall - physics - solver, 0.0)}
-        if step_time is not None:
-            split["physics_step"] = plant.step_time - step_time
+        step_time_end = plant.step_time
+        if step_time is not None and step_time_end is not None:
+            split["physics_step"] = step_time_end - step_time
         all_times = np.concatenate(times)
         all_poses = np.concatenate(poses)
         refs = reference.state(all_times)
-        metrics = compute_metrics(cfg, control, all_times, all_poses, refs, wall)
-        metrics.update(plant.metrics())
-        metrics["computation_overruns"] = overruns
-        metrics["time_split"] = split
-        metrics["status"] = status
-        metrics["failure_reason"] = reason
-        metrics["config"] = config_to_dict(cfg)
+        metrics: Metrics = {
+            **compute_metrics(cfg, control, all_times, all_poses, refs, wall),
+            **plant.metrics(),
+            "computation_overruns": overruns,
+            "time_split": split,
+            "status": status,
+            "failure_reason": reason,
+            "config": config_to_dict(cfg),
+        }
         logger.end(metrics)
     return Result(cfg, metrics, control, all_times, all_poses, refs)
 

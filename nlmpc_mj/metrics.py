@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from nlmpc_mj.config.schema import ExperimentConfig
-from nlmpc_mj.result import ControlTrace
+from nlmpc_mj.result import ControlTrace, RunMetrics
 
 SETTLE_POSITION = 0.01
 """Position error in [m] below which a run counts as settled."""
@@ -60,7 +60,7 @@ def compute_metrics(
     poses: np.ndarray,
     refs: np.ndarray,
     wall_time: float,
-) -> dict[str, object]:
+) -> RunMetrics:
     """All metrics of metrics.json except the config and the plant's own."""
     ctrl = cfg.controller
     commands = np.array(control.command).reshape(-1, 2)

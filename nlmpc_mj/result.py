@@ -3,11 +3,77 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any, TypedDict
 
 import numpy as np
 
 from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.controllers.base import SolveRecord
+from nlmpc_mj.plants.base import PlantMetrics
+
+
+class SolveTimes(TypedDict):
+    """Solve wall times over the MPC solves in [ms]; None without a solve (feedback laws)."""
+
+    median: float | None
+    p95: float | None
+    max: float | None
+
+
+class RunMetrics(TypedDict):
+    """The metrics :func:`nlmpc_mj.metrics.compute_metrics` computes from a run's trajectories.
+
+    Attributes:
+        integrated_error: (1/T) integral of |x - r|^2 dt, the paper's measure (NaN with a single pose).
+        integrated_position_error: The same over the position only [m^2].
+        final_state: The last true pose [x, y, theta] [m, m, rad].
+        final_position_error: Distance from the reference at the end [m].
+        final_heading_error: |theta - theta_r| at the end [rad].
+        settling_time: From when on the errors stay within 0.01 m and 0.02 rad [s], None if they never do.
+        solve_time_ms: Solve wall times [ms].
+        solver_failures: Solves that failed.
+        steps: Control samples taken.
+        max_abs_input: Largest |u| [m/s] and |w| [rad/s] commanded.
+        input_bound_violations: Samples whose command left the input bounds.
+        simulated_time: Simulated time [s].
+        wall_time: Wall time of the run [s].
+        real_time_factor: Simulated over wall time, None if no wall time passed.
+    """
+
+    integrated_error: float
+    integrated_position_error: float
+    final_state: list[float]
+    final_position_error: float
+    final_heading_error: float
+    settling_time: float | None
+    solve_time_ms: SolveTimes
+    solver_failures: int
+    steps: int
+    max_abs_input: list[float]
+    input_bound_violations: int
+    simulated_time: float
+    wall_time: float
+    real_time_factor: float | None
+
+
+class Metrics(RunMetrics, PlantMetrics):
+    """metrics.json: the run's metrics (:class:`RunMetrics`), the plant's own (:class:`PlantMetrics`, those the
+    plant measures) and the closed loop's.
+
+    Attributes:
+        computation_overruns: Samples whose measured computation took longer than the sample.
+        time_split: The run's wall time [s] by "physics", "solver" and "other", and "physics_step" (the
+            part of "physics" inside the simulator's stepping) for a plant that measures it.
+        status: "completed", "failed" (the plant failed), "interrupted" or "error".
+        failure_reason: Why the run ended early, else None.
+        config: The resolved config as plain data.
+    """
+
+    computation_overruns: int
+    time_split: dict[str, float]
+    status: str
+    failure_reason: str | None
+    config: dict[str, Any]
 
 
 @dataclass
@@ -59,7 +125,7 @@ class Result:
     """
 
     config: ExperimentConfig
-    metrics: dict[str, object]
+    metrics: Metrics
     control: ControlTrace
     times: np.ndarray
     poses: np.ndarray

@@ -10,6 +10,7 @@ from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.controllers.base import SolveRecord
 from nlmpc_mj.plants.base import Plant
 from nlmpc_mj.references import Reference
+from nlmpc_mj.result import Metrics
 
 
 class Logger(Protocol):
@@ -36,7 +37,7 @@ class Logger(Protocol):
         """A solver failure, a physics warning, an interruption ("info", "warn", "error")."""
         ...
 
-    def end(self, metrics: dict[str, object]) -> None:
+    def end(self, metrics: Metrics) -> None:
         """Called once after the last step, also after a failure or an interruption."""
         ...
 
@@ -47,7 +48,9 @@ class NullLogger:
     def begin(self, cfg: ExperimentConfig, reference: Reference, plant: Plant) -> None:
         pass
 
-    def control(self, t, pose, command, ref, record) -> None:
+    def control(
+        self, t: float, pose: np.ndarray, command: np.ndarray, ref: np.ndarray, record: SolveRecord | None
+    ) -> None:
         pass
 
     def interval(self, times: np.ndarray, poses: np.ndarray, plant: Plant) -> None:
@@ -56,5 +59,5 @@ class NullLogger:
     def event(self, t: float, level: str, text: str) -> None:
         pass
 
-    def end(self, metrics: dict[str, object]) -> None:
+    def end(self, metrics: Metrics) -> None:
         pass

@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import rerun as rr
@@ -27,6 +28,10 @@ from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.controllers.base import SolveRecord
 from nlmpc_mj.plants.base import Plant
 from nlmpc_mj.references import Reference, Setpoint
+from nlmpc_mj.result import Metrics
+
+if TYPE_CHECKING:
+    from rerun_loader_mjcf import MJCFLogger
 
 TIMELINE = "sim_time"
 FLUSH_EVERY = 200
@@ -79,12 +84,14 @@ class RerunLogger:
         self.display_rate = display_rate
         self.trial = trial
         self.rec: rr.RecordingStream | None = None
-        self._control: dict[str, list[float]] = {}
+        """The recording, from ``begin`` on."""
+        self._control: dict[str, list[Any]] = {}
+        """"t": the control times [s]; every other key: that entity's rows (lists of its column values)."""
         self._path: list[np.ndarray] = []
         self._plant_rows: list[dict[str, np.ndarray]] = []
         self._predictions: list[tuple[float, np.ndarray, bool]] = []
         self._path_ends: list[tuple[float, int]] = []
-        self._mjcf = None
+        self._mjcf: MJCFLogger | None = None
 
     # -- set-up -------------------------------------------------------------------------------
     def begin(self, cfg: ExperimentConfig, reference: Reference, plant: Plant) -> None:
@@ -128,8 +135,14 @@ class RerunLogger:
             self._mjcf.log_model(recording=rec)
             self._bodies = [self._mjcf.paths.body_path(model.body(i).name or f"body_{i}") for i in range(model.nbody)]
 
+    def _stream(self) -> rr.RecordingStream:
+        """The recording ``begin`` opened."""
+        if self.rec is None:
+            raise RuntimeError("RerunLogger: no recording (begin() did not complete)")
+        return self.rec
+
     def _log_reference(self, cfg: ExperimentConfig, reference: Reference) -> None:
-        rec = self.rec
+        rec = self._stream()
         if isinstance(reference, Setpoint):
             x, y, th = reference.pose
             rec.log(
@@ -161,14 +174,15 @@ class RerunLogger:
         """Input bounds as two-point series from t = 0 to the end, drawn as horizontal lines."""
         ends = rr.TimeColumn(TIMELINE, duration=[0.0, cfg.duration])
         ctrl = cfg.controller
+        rec = self._stream()
         for name, (lo, hi) in (("u", ctrl.u_bounds), ("w", ctrl.w_bounds)):
             for side, value in (("lower", lo), ("upper", hi)):
-                self.rec.log(
+                rec.log(
                     f"timeseries/input/{name}/bound_{side}",
                     rr.SeriesLines(colors=[120, 120, 120], names=f"{name} {side} bound"),
                     static=True,
                 )
-                self.rec.send_columns(
+                rec.send_columns(
                     f"timeseries/input/{name}/bound_{side}",
                     indexes=[ends],
                     columns=rr.Scalars.columns(scalars=[value, value]),
@@ -215,7 +229,7 @@ class RerunLogger:
         self._plant_rows = []
         cat.update(self._plant.telemetry({k: v for k, v in cat.items() if k not in ("t", "pose")}))
         col = [rr.TimeColumn(TIMELINE, duration=cat["t"])]
-        send = self.rec.send_columns
+        send = self._stream().send_columns
         p = cat["pose"]
         heading = 0.1 * np.column_stack([np.cos(p[:, 2]), np.sin(p[:, 2]), np.zeros(len(p))])
         send("xy/robot", indexes=col, columns=rr.Arrows3D.columns(origins=_lift(p[:, :2], 0.003), vectors=heading))
@@ -244,10 +258,11 @@ class RerunLogger:
                 )
 
     def event(self, t: float, level: str, text: str) -> None:
-        self.rec.set_time(TIMELINE, duration=t)
-        self.rec.log("events", rr.TextLog(text, level=_LEVELS.get(level, rr.TextLogLevel.INFO)))
+        rec = self._stream()
+        rec.set_time(TIMELINE, duration=t)
+        rec.log("events", rr.TextLog(text, level=_LEVELS.get(level, rr.TextLogLevel.INFO)))
 
-    def end(self, metrics: dict[str, object]) -> None:
+    def end(self, metrics: Metrics) -> None:
         if self.rec is None:
             return
         self._flush_control()
@@ -268,9 +283,10 @@ class RerunLogger:
         c = self._control
         if c.get("t"):
             col = [rr.TimeColumn(TIMELINE, duration=c["t"])]
+            send = self._stream().send_columns
             for key, rows in c.items():
                 if key != "t":
-                    self.rec.send_columns(
+                    send(
                         f"timeseries/{key}",
                         indexes=col,
                         columns=rr.Scalars.columns(scalars=np.asarray(rows, dtype=float)),
@@ -281,7 +297,7 @@ class RerunLogger:
 
     def _flush_paths(self) -> None:
         """Predictions and the path so far, one row per control step, in one send_columns each."""
-        send = self.rec.send_columns
+        send = self._stream().send_columns
         if self._predictions:
             times = [t for t, _, _ in self._predictions]
             strips = [p for _, p, _ in self._predictions]

@@ -7,6 +7,7 @@ import io
 import json
 import os
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -67,7 +68,7 @@ def _umask() -> int:
     return mask
 
 
-def metrics_json(metrics: dict[str, object]) -> bytes:
+def metrics_json(metrics: Mapping[str, object]) -> bytes:
     """metrics.json's bytes (NaN and infinity written as null)."""
     return (json.dumps(_clean(metrics), indent=2) + "\n").encode()
 

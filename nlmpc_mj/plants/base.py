@@ -2,12 +2,39 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Protocol, TypedDict
 
 import numpy as np
 
 if TYPE_CHECKING:
     import mujoco
+
+
+class WheelSlip(TypedDict):
+    """Contact-point slip speed of the wheels over the run in [m/s]."""
+
+    max: float
+    mean: float
+
+
+class PlantMetrics(TypedDict, total=False):
+    """The plant's own entries of metrics.json; a plant reports those it measures (the ideal plant none).
+
+    Attributes:
+        wheel_slip: Wheel slip speed, largest and mean over steps and wheels [m/s].
+        max_roll: Largest |roll| of the chassis [rad].
+        max_pitch: Largest |pitch| of the chassis [rad].
+        tipped: The run ended because the robot tipped over.
+        physics_warnings: The simulator's warnings that occurred, by name, with their counts.
+        command_tracking_rms: RMS of achieved minus commanded [u, w] over the steps [m/s, rad/s].
+    """
+
+    wheel_slip: WheelSlip
+    max_roll: float
+    max_pitch: float
+    tipped: bool
+    physics_warnings: dict[str, int]
+    command_tracking_rms: list[float]
 
 
 class Plant(Protocol):
@@ -26,6 +53,12 @@ class Plant(Protocol):
     failure: str | None
     keep_snapshots: bool
     model: mujoco.MjModel | None
+
+    @property
+    def step_time(self) -> float | None:
+        """Wall time in [s] spent so far inside the simulator's own stepping (the rest of ``advance``
+        aside), summed over the run; None for a plant that does not measure it (the ideal plant)."""
+        ...
 
     def apply(self, command: np.ndarray) -> None:
         """Command [u, w] in [m/s, rad/s], held until the next call (zero-order hold)."""
@@ -54,7 +87,7 @@ class Plant(Protocol):
         """Physical quantities (plant-specific keys) of concatenated snapshots, for loggers."""
         ...
 
-    def metrics(self) -> dict[str, object]:
+    def metrics(self) -> PlantMetrics:
         """Plant-specific metrics for metrics.json (empty for the ideal plant)."""
         ...
 

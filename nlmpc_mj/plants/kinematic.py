@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from nlmpc_mj import unicycle
 from nlmpc_mj.config.schema import ExperimentConfig
-from nlmpc_mj.plants.base import decimate
+from nlmpc_mj.plants.base import PlantMetrics, decimate
 from nlmpc_mj.plants.sensor import Sensor
+
+if TYPE_CHECKING:
+    import mujoco
 
 
 class KinematicPlant:
@@ -24,7 +29,9 @@ class KinematicPlant:
         self._pose = np.array(cfg.initial_state, dtype=float)
         self._command = np.zeros(2)
         self.keep_snapshots = False
-        self.model = None
+        self.model: mujoco.MjModel | None = None
+        self.step_time: float | None = None
+        """None: the exact solution has no simulator stepping to time."""
         self._since_snapshot: list[tuple[int, np.ndarray]] = []
         self._snapshot_steps = 0
         self.sensor = Sensor(mis.sensor_noise_std, mis.measurement_delay, self.timestep, cfg.seed, self._pose)
@@ -68,5 +75,5 @@ class KinematicPlant:
     def measure(self) -> np.ndarray:
         return self.sensor.measure()
 
-    def metrics(self) -> dict[str, object]:
+    def metrics(self) -> PlantMetrics:
         return {}

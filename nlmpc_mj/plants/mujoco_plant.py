@@ -15,7 +15,7 @@ from mujoco import rollout
 
 from nlmpc_mj import robot
 from nlmpc_mj.config.schema import ExperimentConfig
-from nlmpc_mj.plants.base import decimate
+from nlmpc_mj.plants.base import PlantMetrics, decimate
 from nlmpc_mj.plants.model import build_model, wheel_radii
 from nlmpc_mj.plants.sensor import Sensor
 
@@ -350,7 +350,7 @@ class MujocoPlant:
     def measure(self) -> np.ndarray:
         return self.sensor.measure()
 
-    def metrics(self) -> dict[str, object]:
+    def metrics(self) -> PlantMetrics:
         self.flush()
         s = self._stats
         steps = max(s["steps"], 1)

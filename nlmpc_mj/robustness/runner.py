@@ -10,7 +10,7 @@ import contextlib
 import csv
 import math
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from dataclasses import asdict
 from pathlib import Path
@@ -93,7 +93,7 @@ def run_trial(base: str, overrides: list[str], trial: dict[str, Any], bound: flo
     return row
 
 
-def _flatten(m: dict[str, Any]) -> dict[str, Any]:
+def _flatten(m: Mapping[str, Any]) -> dict[str, Any]:
     slip = m.get("wheel_slip") or {}
     rms = m.get("command_tracking_rms") or [None, None]
     split = m.get("time_split") or {}

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -112,7 +113,7 @@ class PassCriterion:
 
     final_position_error: float = 0.05
 
-    def passed(self, metrics: dict[str, Any]) -> bool:
+    def passed(self, metrics: Mapping[str, Any]) -> bool:
         error = metrics.get("final_position_error")
         return (
             metrics.get("status") == "completed"
@@ -317,7 +318,7 @@ def _replicate(raw: dict[str, Any], replicates: int, source: str) -> ReplicateSp
     unknown = sorted(set(table) - set(fields))
     if unknown:
         raise ConfigError(source, f"replicate.{unknown[0]}", f"unknown key; valid keys: {', '.join(fields)}")
-    values = {}
+    values: dict[str, Any] = {}  # tuples of the length each field wants, checked below
     for name, n in fields.items():
         if name not in table:
             continue
