@@ -1,11 +1,16 @@
-"""Shared fixtures: configs built from the shipped paper experiments."""
+"""Shared fixtures: configs built from the shipped paper experiments, runs shared by the session, the
+compile cache, and controllers built afresh for each test."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from paths import PAPER
 
-from nlmpc_mj import load_config
+from nlmpc_mj import load_config, run_experiment
+
+IPOPT = 'controller.solver="ipopt"'
+"""The override that makes a paper experiment the IPOPT reference run."""
 
 
 @pytest.fixture
@@ -18,9 +23,40 @@ def paper_config():
     return load
 
 
+def _read_only(result):
+    """The result with its arrays made read-only: a test that writes into a shared run fails at once."""
+    for array in (result.times, result.poses, result.refs, *result.control.pose, *result.control.command):
+        if isinstance(array, np.ndarray):
+            array.flags.writeable = False
+    return result
+
+
+@pytest.fixture(scope="session")
+def paper_run():
+    """A paper experiment's run by stem and overrides, run once per session and shared by every test that
+    asks for it (tests only read it). For reference runs and default runs that several tests compare with;
+    a test about how a run is built (caches, fallbacks, determinism) runs its own."""
+    runs: dict[tuple[str, tuple[str, ...]], object] = {}
+
+    def run(stem: str, *overrides: str):
+        key = (stem, overrides)
+        if key not in runs:
+            runs[key] = _read_only(run_experiment(load_config(PAPER / f"{stem}.toml", list(overrides))))
+        return runs[key]
+
+    return run
+
+
+@pytest.fixture(scope="session")
+def ipopt_reference(paper_run):
+    """The IPOPT reference run of a paper experiment (exact Hessian), once per session."""
+    return lambda stem: paper_run(stem, IPOPT)
+
+
 @pytest.fixture(autouse=True, scope="session")
 def compile_cache(tmp_path_factory):
-    """Compiled Hessians go to a fresh cache per test session, unless NLMPC_MJ_CACHE names one."""
+    """Compiled Hessians go to a fresh cache per test session, unless NLMPC_MJ_CACHE names one (a cache
+    shared by concurrent sessions is safe: a library is built under a lock and checked by its hash)."""
     import os
 
     if os.environ.get("NLMPC_MJ_CACHE"):

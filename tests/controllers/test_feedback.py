@@ -6,8 +6,8 @@ import pytest
 from nlmpc_mj import run_experiment
 
 
-def test_samson_integrated_error_is_the_papers(paper_config):
-    r = run_experiment(paper_config("fig03_samson"))
+def test_samson_integrated_error_is_the_papers(paper_run):
+    r = paper_run("fig03_samson")
     assert r.metrics["integrated_error"] == pytest.approx(1.94, rel=0.05)
 
 
@@ -23,8 +23,8 @@ def test_samson_lyapunov_function_never_increases(paper_config):
     assert V[-1] < 0.5 * V[0]
 
 
-def test_astolfi_integrated_error_is_the_papers(paper_config):
-    r = run_experiment(paper_config("fig04_astolfi"))
+def test_astolfi_integrated_error_is_the_papers(paper_run):
+    r = paper_run("fig04_astolfi")
     assert r.metrics["integrated_error"] == pytest.approx(0.28, rel=0.05)
 
 
@@ -37,8 +37,8 @@ def test_astolfi_x1_decays_at_rate_k(paper_config):
     assert r.poses[i, 0] == pytest.approx(2.0 * (1 - 1.5e-3) ** i, rel=1e-3)
 
 
-def test_astolfi_unsaturated_exceeds_the_robot_bounds_and_saturated_fails(paper_config):
-    free = run_experiment(paper_config("fig04_astolfi"))
+def test_astolfi_unsaturated_exceeds_the_robot_bounds_and_saturated_fails(paper_run, paper_config):
+    free = paper_run("fig04_astolfi")
     assert free.metrics["max_abs_input"][0] > 2.0
     assert free.metrics["input_bound_violations"] > 0
     clipped = run_experiment(paper_config("fig04_astolfi", "controller.saturate=true"))

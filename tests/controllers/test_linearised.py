@@ -32,14 +32,14 @@ def test_linearisation_at_rest_is_uncontrollable_and_moving_is_controllable():
     assert controllable(*linearisation(np.array([0.0, 0.0, 0.3]), np.array([0.2, 0.0]), 0.2))
 
 
-def test_tracking_runs_and_converges(paper_config):
-    r = run_experiment(paper_config("fig10_tracking_linearised"))
+def test_tracking_runs_and_converges(paper_run):
+    r = paper_run("fig10_tracking_linearised")
     assert r.metrics["solver_failures"] == 0
     assert r.metrics["final_position_error"] < 0.01
 
 
-def test_terminal_constraint_is_reported_as_solver_failures(paper_config):
-    r = run_experiment(paper_config("linearised_tracking_terminal_constraint"))
+def test_terminal_constraint_is_reported_as_solver_failures(paper_run):
+    r = paper_run("linearised_tracking_terminal_constraint")
     statuses = r.control.status()
     assert r.metrics["solver_failures"] == r.metrics["steps"]
     assert "failed:uncontrollable_linearisation" in statuses
@@ -66,19 +66,19 @@ def test_daqp_and_qrqp_give_the_same_closed_loop_on_circle_tracking(paper_config
     assert runs["daqp"].config.controller.qp_solver == "daqp"
 
 
-def test_the_default_qp_solver_of_the_linearised_mpc_is_qrqp(paper_config):
-    default = run_experiment(paper_config("fig10_tracking_linearised"))
+def test_the_default_qp_solver_of_the_linearised_mpc_is_qrqp(paper_run, paper_config):
+    default = paper_run("fig10_tracking_linearised")
     qrqp = run_experiment(paper_config("fig10_tracking_linearised", 'controller.qp_solver="qrqp"'))
     assert default.config.controller.qp_solver == "qrqp"
     np.testing.assert_array_equal(default.poses, qrqp.poses)
 
 
 @pytest.mark.parametrize("qp_solver", ["daqp", "qrqp"])
-def test_lateral_bound_is_imposed_linearised_at_the_previous_input(paper_config, qp_solver):
+def test_lateral_bound_is_imposed_linearised_at_the_previous_input(paper_run, paper_config, qp_solver):
     """|u w| <= a_lat to first order at u(k): u w - du dw = u0 w0 + w0 du + u0 dw is within +-a_lat, where
     fig. 10's unbounded first turn exceeds twice a_lat."""
     a_lat = 0.3
-    free = run_experiment(paper_config("fig10_tracking_linearised"))
+    free = paper_run("fig10_tracking_linearised")
     bounded = run_experiment(
         paper_config(
             "fig10_tracking_linearised", f"controller.lateral_accel_max={a_lat}", f'controller.qp_solver="{qp_solver}"'

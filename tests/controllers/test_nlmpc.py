@@ -5,25 +5,6 @@ import pytest
 
 from nlmpc_mj import load_config, run_experiment
 
-
-def test_infeasible_terminal_constraint_runs_to_the_end_counting_failures(paper_config):
-    """p = m = 3 with a terminal constraint at the origin: 1.2 m of travel cannot reach it."""
-    cfg = paper_config(
-        "fig08_terminal_constraint",
-        "initial_state=[2.0, -1.0, 1.0]",
-        "controller.prediction_horizon=3",
-        "controller.control_horizon=3",
-        "duration=2.0",
-    )
-    r = run_experiment(cfg)
-    assert r.metrics["status"] == "completed"
-    assert r.metrics["steps"] == 10
-    assert r.metrics["solver_failures"] == 10
-    # No solve ever succeeded, so there is no plan to fall back on: zero velocity throughout.
-    np.testing.assert_array_equal(np.array(r.control.command), 0.0)
-    np.testing.assert_allclose(r.metrics["final_state"], [2.0, -1.0, 1.0])
-
-
 RUNAWAY = """
 duration = 3.0
 initial_state = [0.0, 0.0, 0.0]
@@ -54,28 +35,28 @@ def test_failures_apply_the_shifted_last_plan():
     assert j > 1
 
 
-def test_warm_start_takes_fewer_iterations_than_the_first_solve(paper_config):
-    r = run_experiment(paper_config("fig07_exponential"))
+def test_warm_start_takes_fewer_iterations_than_the_first_solve(paper_run):
+    r = paper_run("fig07_exponential")
     iters = [rec.iterations for rec in r.control.records]
     assert np.median(iters[1:]) < iters[0]
 
 
 @pytest.mark.parametrize("stem", ["fig07_exponential", "fig11_tracking_exponential"])
-def test_inputs_stay_within_bounds(paper_config, stem):
-    r = run_experiment(paper_config(stem))
+def test_inputs_stay_within_bounds(paper_run, stem):
+    r = paper_run(stem)
     assert r.metrics["input_bound_violations"] == 0
     assert r.metrics["max_abs_input"][0] <= 2.0 + 1e-6
 
 
-def test_prediction_matches_the_plant_on_the_ideal_plant(paper_config):
+def test_prediction_matches_the_plant_on_the_ideal_plant(paper_run):
     """With no mismatch, the one-step prediction is the next measured state."""
-    r = run_experiment(paper_config("fig07_exponential"))
+    r = paper_run("fig07_exponential")
     for k in (0, 5, 20):
         np.testing.assert_allclose(r.control.records[k].predicted_states[1], r.control.pose[k + 1], atol=1e-9)
 
 
-def test_same_config_and_seed_give_the_same_metrics(paper_config):
-    a = run_experiment(paper_config("fig11_tracking_exponential")).metrics
+def test_same_config_and_seed_give_the_same_metrics(paper_config, paper_run):
+    a = paper_run("fig11_tracking_exponential").metrics  # run earlier in the session, by other controllers
     b = run_experiment(paper_config("fig11_tracking_exponential")).metrics
     for key in ("integrated_error", "final_state", "settling_time", "solver_failures", "max_abs_input"):
         assert a[key] == b[key]

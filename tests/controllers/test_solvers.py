@@ -25,9 +25,9 @@ FAST = {
 
 @pytest.mark.parametrize("stem", ["fig07_exponential", "fig11_tracking_exponential"])
 @pytest.mark.parametrize("overrides", FAST.values(), ids=FAST.keys())
-def test_fast_solver_reaches_the_ipopt_closed_loop(paper_config, stem, overrides):
-    reference = run_experiment(paper_config(stem, 'controller.solver="ipopt"'))
-    fast = run_experiment(paper_config(stem, *overrides))
+def test_fast_solver_reaches_the_ipopt_closed_loop(paper_run, ipopt_reference, stem, overrides):
+    reference = ipopt_reference(stem)
+    fast = paper_run(stem, *overrides)
     assert np.max(np.abs(fast.poses - reference.poses)) <= EQUIVALENT
     assert fast.metrics["solver_failures"] == 0
 
@@ -36,27 +36,27 @@ PAPER_NLMPC = sorted(path.stem for path in PAPER.glob("*.toml") if load_config(p
 
 
 @pytest.mark.parametrize("stem", PAPER_NLMPC)
-def test_the_default_solver_reaches_ipopt_on_every_paper_experiment(paper_config, stem):
-    reference = run_experiment(paper_config(stem, 'controller.solver="ipopt"'))
-    default = run_experiment(paper_config(stem))
+def test_the_default_solver_reaches_ipopt_on_every_paper_experiment(paper_run, ipopt_reference, stem):
+    reference = ipopt_reference(stem)
+    default = paper_run(stem)
     assert np.max(np.abs(default.poses - reference.poses)) <= EQUIVALENT
     assert default.metrics["solver_failures"] == reference.metrics["solver_failures"] == 0
 
 
 @pytest.mark.parametrize("stem", ["fig09_exponential_terminal_constraint", "nlmpc_from_2_-1_1"])
-def test_the_deeper_line_search_reaches_ipopt_where_three_steps_did_not(paper_config, stem):
+def test_the_deeper_line_search_reaches_ipopt_where_three_steps_did_not(paper_config, paper_run, ipopt_reference, stem):
     """Fig. 9's first QP (the terminal constraint linearised at the initial input) has no feasible step,
     and from [2, -1, 1] a forced step leads to a local minimum of twice IPOPT's cost (measured)."""
-    reference = run_experiment(paper_config(stem, 'controller.solver="ipopt"'))
-    default = run_experiment(paper_config(stem))
+    reference = ipopt_reference(stem)
+    default = paper_run(stem)
     assert np.max(np.abs(default.poses - reference.poses)) <= EQUIVALENT
     assert default.metrics["solver_failures"] == 0
     shallow = run_experiment(paper_config(stem, "controller.line_search_steps=3", "controller.qp_retry=false"))
     assert np.max(np.abs(shallow.poses - reference.poses)) > 0.1
 
 
-def test_rti_takes_one_iteration_per_sample_and_still_converges(paper_config):
-    reference = run_experiment(paper_config("fig07_exponential", 'controller.solver="ipopt"'))
+def test_rti_takes_one_iteration_per_sample_and_still_converges(paper_config, ipopt_reference):
+    reference = ipopt_reference("fig07_exponential")
     rti = run_experiment(paper_config("fig07_exponential", 'controller.solver="rti"'))
     assert max(r.iterations for r in rti.control.records) == 1  # 0 where the warm start was already a KKT point
     assert rti.metrics["solver_failures"] == 0
@@ -144,7 +144,9 @@ def test_failure_handling_is_unchanged_for_every_solver(paper_config, solver):
     assert r.metrics["status"] == "completed" and r.metrics["steps"] == 10
     if solver == "sqp":
         assert r.metrics["solver_failures"] == 10
+        # No solve ever succeeded, so there is no plan to fall back on: zero velocity throughout.
         np.testing.assert_array_equal(np.array(r.control.command), 0.0)
+        np.testing.assert_allclose(r.metrics["final_state"], [2.0, -1.0, 1.0])
 
 
 def test_an_evaluation_error_inside_casadi_is_a_failed_solve(paper_config, monkeypatch):
