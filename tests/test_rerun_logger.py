@@ -1,27 +1,33 @@
 """The Rerun recording: read back, it holds what the run did; interrupted runs leave valid recordings;
-and the headless viewer shows the robot and the plots."""
+and the headless viewer shows the robot and the plots.
 
+Viewer tests (marker ``viewer``) skip, with the reason, where the headless viewer cannot render: that is
+decided once per session before them (tests/viewer_probe.py), not from a failing test's error. Each viewer
+runs on a free port of its own, so two suites can run at once.
+"""
+
+import contextlib
 import csv
+import io
 import json
-import os
-import shutil
 import signal
 import subprocess
 import sys
-import time
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 import pytest
 import rerun.chunk
+import viewer_probe
 
 from nlmpc_mj import load_config, run_experiment
 from nlmpc_mj.loggers.rerun_logger import RerunLogger, Sink, recording_id
+from nlmpc_mj.outputs.files import write_outputs
 
 ROOT = Path(__file__).resolve().parent.parent
 MUJOCO = ROOT / "experiments" / "mujoco"
-RERUN = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
+RERUN = viewer_probe.rerun_binary() or "rerun"
 
 
 def read(path: Path) -> dict[str, list]:
@@ -49,15 +55,53 @@ def verify(path: Path) -> None:
     assert proc.returncode == 0, proc.stderr
 
 
+def column(batches, name: str) -> list:
+    """(sim_time [s], value) of every row of one component, over the entity's chunks, sorted by time."""
+    rows = []
+    for rb in batches:
+        if name in rb.schema.names and "sim_time" in rb.schema.names:
+            times = [t.total_seconds() for t in rb.column("sim_time").to_pylist()]
+            rows += list(zip(times, rb.column(name).to_pylist(), strict=True))
+    return sorted(rows, key=lambda row: row[0])
+
+
+def events(data) -> list[tuple[float, str, str]]:
+    """The ``events`` text log: (sim_time [s], level, text) per entry, in time order."""
+    levels = dict(column(data.get("/events", []), "TextLog:level"))
+    return [(t, levels[t][0], text[0]) for t, text in column(data.get("/events", []), "TextLog:text")]
+
+
+def recording_property(data, name: str) -> dict:
+    """One recording property (``send_property``) as {field: value}."""
+    (batch,) = data[f"/__properties/{name}"]
+    row = batch.to_pylist()[0]
+    return {k: v[0] for k, v in row.items() if not k.startswith("rerun.controls")}
+
+
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
+    """fig07 in MuJoCo (10 s, no failure), recorded to a file, with its metrics.json and trajectory.csv."""
     out = tmp_path_factory.mktemp("rec")
     cfg = load_config(MUJOCO / "fig07_exponential.toml")
     result = run_experiment(cfg, RerunLogger(Sink(save=out / "recording.rrd")))
-    from nlmpc_mj.outputs.files import write_outputs
-
     write_outputs(result, out, figure=False)
     return out, result
+
+
+@pytest.fixture(scope="session")
+def can_render():
+    """Skip (with what is missing and how to get it) unless the headless viewer renders on this machine."""
+    reason = viewer_probe.cannot_render()
+    if reason is not None:
+        pytest.skip(reason)
+
+
+@pytest.fixture
+def viewer(can_render):
+    """A headless viewer of this test's own, on a free port; quit afterwards."""
+    client = viewer_probe.spawn_viewer()
+    yield client
+    client.quit()
 
 
 def test_expected_entities_exist(recorded):
@@ -138,6 +182,7 @@ def test_recording_id_and_properties_name_experiment_seed_and_trial(recorded):
     assert recording_id(result.config, trial=3) == "mujoco_fig07_exponential-seed0-trial3"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_an_interrupted_run_leaves_a_valid_recording_and_its_metrics(tmp_path, sig):
     proc = subprocess.Popen(
@@ -153,27 +198,39 @@ def test_an_interrupted_run_leaves_a_valid_recording_and_its_metrics(tmp_path, s
             str(tmp_path),
             "--no-figure",
         ],
-        stdout=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
     )
     rrd = tmp_path / "recording.rrd"
-    # Interrupt once the recording holds some of the run, whatever the machine's speed: the path so far is
-    # logged whole at every sample, so the file (and its verification) grows with the square of the run.
-    deadline = time.monotonic() + 60
-    while (not rrd.exists() or rrd.stat().st_size < 2_000_000) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert proc.poll() is None, "the run ended before it could be interrupted"
-    proc.send_signal(sig)
-    _, err = proc.communicate(timeout=120)
+    try:
+        # Interrupt once the recording holds some of the run, whatever the machine's speed: the path so far is
+        # logged whole at every sample, so the file (and its verification) grows with the square of the run.
+        viewer_probe.wait_until(
+            lambda: proc.poll() is not None or (rrd.exists() and rrd.stat().st_size >= 2_000_000),
+            timeout=120,
+            what="2 MB of recording",
+            interval=0.05,
+        )
+        assert proc.poll() is None, "the run ended before it could be interrupted"
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     assert proc.returncode == 130, err
     assert "Traceback" not in err
     verify(rrd)
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["status"] == "interrupted"
     assert 0 < metrics["simulated_time"] < 3000.0
-    t, _ = scalars(read(rrd)["/timeseries/state"])
+    data = read(rrd)
+    t, _ = scalars(data["/timeseries/state"])
     assert len(t) == metrics["steps"]
+    assert recording_property(data, "outcome")["status"] == "interrupted"
+    last_t, level, text = events(data)[-1]
+    assert (level, text) == ("WARN", "run interrupted") and last_t == pytest.approx(t[-1])
 
 
 def test_unwritable_recording_path_fails_before_the_run(tmp_path):
@@ -219,45 +276,6 @@ def test_no_rrd_writes_no_recording(tmp_path):
     assert not (tmp_path / "recording.rrd").exists() and (tmp_path / "metrics.json").exists()
 
 
-def _viewer_or_skip():
-    from rerun.experimental import ViewerClient
-
-    env_path = str(Path(sys.executable).parent)
-    os.environ["PATH"] = env_path + os.pathsep + os.environ.get("PATH", "")
-    try:
-        return ViewerClient.spawn(headless=True, port=9891)
-    except Exception as exc:  # no Vulkan adapter: the only reason to skip
-        if "adapter" in str(exc).lower() or "vulkan" in str(exc).lower():
-            pytest.skip(f"no Vulkan adapter for the headless viewer: {exc}")
-        raise
-
-
-def test_headless_viewer_shows_the_robot_and_the_plots(recorded, tmp_path):
-    out, _ = recorded
-    viewer = _viewer_or_skip()
-    try:
-        viewer.open(str(out / "recording.rrd"))
-        time.sleep(5)
-        shot = tmp_path / "shot.png"
-        viewer.save_screenshot(str(shot))
-    finally:
-        viewer.quit()
-    import matplotlib.image
-
-    img = (matplotlib.image.imread(shot)[:, :, :3] * 255).astype(int)
-    h, w, _ = img.shape
-    left, right = img[:, : w // 2], img[:, w // 2 :]
-    # The robot's chassis material (0.2, 0.45, 0.8) is shaded, so look for strongly blue pixels in the
-    # lower-left 3D view, and for the path (white) and the plots' coloured lines.
-    robot = left[h // 2 :]
-    blue = (robot[:, :, 2] > 150) & (robot[:, :, 2] - robot[:, :, 0] > 80) & (robot[:, :, 1] < 170)
-    assert blue.sum() > 200, "no robot pixels in the 3D view"
-    path = left[: h // 2]
-    assert ((path > 220).all(axis=2)).sum() > 200, "no path pixels in the top-down view"
-    colourful = (right.max(axis=2) - right.min(axis=2)) > 80
-    assert colourful.sum() > 2000, "no plotted lines in the time-series panels"
-
-
 def test_recording_does_not_change_the_run(recorded):
     _, logged = recorded
     plain = run_experiment(load_config(MUJOCO / "fig07_exponential.toml"))
@@ -265,41 +283,100 @@ def test_recording_does_not_change_the_run(recorded):
         assert plain.metrics[key] == logged.metrics[key], key
 
 
-def test_connect_streams_the_run_and_its_blueprint_to_a_running_viewer(tmp_path):
-    viewer = _viewer_or_skip()
+def _pixels(png: bytes) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+
+
+SERIES_VIEWS = {f"/timeseries/{v}" for v in ("state", "error", "input/u", "input/w", "solver", "wheels", "physics")}
+
+
+def _counts(view_origin: str, img: np.ndarray) -> int:
+    """Pixels of what a view must show: the robot (its chassis material (0.2, 0.45, 0.8), shaded: strongly
+    blue), the driven path (white), or a plot's coloured lines."""
+    if view_origin == "/robot3d":
+        return int(((img[:, :, 2] > 150) & (img[:, :, 2] - img[:, :, 0] > 80) & (img[:, :, 1] < 170)).sum())
+    if view_origin == "/xy":
+        return int((img > 220).all(axis=2).sum())
+    return int(((img.max(axis=2) - img.min(axis=2)) > 80).sum())
+
+
+def _loaded(viewer, end_ns: int):
+    """The viewer's one recording once it has finished loading up to ``end_ns`` on sim_time, else None."""
+    state = viewer.get_state()
+    if state.loading or len(state.recordings) != 1:
+        return None
+    timelines = {tl.name: tl for tl in state.recordings[0].timelines}
+    done = "sim_time" in timelines and timelines["sim_time"].end == end_ns
+    return state if done else None
+
+
+@pytest.mark.viewer
+@pytest.mark.slow
+def test_headless_viewer_shows_the_robot_and_the_plots(recorded, viewer, tmp_path):
+    """At the end of the run (paused), each view's own screenshot shows what it is for: the robot in the 3D
+    view, the white path in the top-down view, coloured lines in each of the seven time-series views."""
+    out, result = recorded
+    end = result.config.duration
+    viewer.open(str(out / "recording.rrd"))
+    viewer_probe.wait_until(lambda: _loaded(viewer, round(end * 1e9)), 60, "recording loaded")
+    wanted = {"/xy": 200, "/robot3d": 200, **dict.fromkeys(SERIES_VIEWS, 300)}
+    counts: dict[str, int] = {}
+    problems: list[str] = []
+
+    def visible() -> bool:
+        """Screenshot each view until all show their content: the blueprint's views are laid out, and meshes
+        and lines drawn, over the first frames (until then a view can be "not found")."""
+        viewer.set_time("sim_time", duration=end, play_state="paused")
+        views = {v.origin: v for v in viewer.get_state().views if v.view_class in ("3D", "TimeSeries")}
+        problems[:] = [] if set(views) == set(wanted) else [f"views {sorted(views)}"]
+        for origin, view in views.items():
+            try:
+                png = viewer.take_screenshot(view.view_id)
+            except ConnectionError as exc:
+                problems.append(f"{origin}: {str(exc).splitlines()[0]}")
+                continue
+            (tmp_path / f"view{origin.replace('/', '_')}.png").write_bytes(png)
+            counts[origin] = _counts(origin, _pixels(png))
+        return not problems and all(counts.get(o, 0) > n for o, n in wanted.items())
+
     try:
-        proc = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "nlmpc_mj.cli",
-                "run",
-                "paper/fig04_astolfi",
-                "--set",
-                "duration=2.0",
-                "--no-figure",
-                "--connect",
-                "rerun+http://127.0.0.1:9891/proxy",
-                "--out",
-                str(tmp_path),
-            ],
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-        assert proc.returncode == 0, proc.stderr
-        state = None
-        for _ in range(50):
-            state = viewer.get_state()
-            if state.recordings and state.recordings[0].timelines:
-                break
-            time.sleep(0.2)
-    finally:
-        viewer.quit()
+        viewer_probe.wait_until(visible, 90, "robot, path and plots on screen", interval=0.5)
+    except TimeoutError:
+        pytest.fail(f"pixels per view {counts}, wanted more than {wanted}; {problems}; screenshots in {tmp_path}")
+    finally:  # the whole window, for a human to look at
+        with contextlib.suppress(ConnectionError):
+            (tmp_path / "shot.png").write_bytes(viewer.take_screenshot())
+
+
+@pytest.mark.viewer
+def test_connect_streams_the_run_and_its_blueprint_to_a_running_viewer(viewer, tmp_path):
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "nlmpc_mj.cli",
+            "run",
+            "paper/fig04_astolfi",
+            "--set",
+            "duration=2.0",
+            "--no-figure",
+            "--connect",
+            viewer.url,
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    state = viewer_probe.wait_until(lambda: _loaded(viewer, 2_000_000_000), 30, "streamed run in the viewer")
     assert not (tmp_path / "recording.rrd").exists()  # streamed, not saved
     rec = state.recordings[0]
     assert rec.store_id.endswith("fig04_astolfi-seed0-trial0")
-    assert rec.timelines[0].name == "sim_time" and rec.timelines[0].end == 2_000_000_000
+    assert {tl.name: (tl.start, tl.end) for tl in rec.timelines}["sim_time"] == (0, 2_000_000_000)
     assert {v.name for v in state.views} >= {"States x, y, theta and references", "Events"}
 
 
