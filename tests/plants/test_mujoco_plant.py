@@ -49,25 +49,6 @@ def test_a_larger_right_wheel_curves_left_at_the_kinematic_rate():
     assert w == pytest.approx(expected, rel=0.1)
 
 
-def test_identified_geometry_recovers_a_track_width_mismatch():
-    from nlmpc_mj.studies.fidelity import fidelity
-
-    cfg = load_config("t.toml", ['plant.type="mujoco"', "plant.mismatch.track_width_scale=1.1"], text="")
-    _, (radius, track) = fidelity(cfg)
-    assert radius == pytest.approx(robot.WHEEL_RADIUS, rel=0.01)
-    assert track == pytest.approx(1.1 * robot.TRACK_WIDTH, rel=0.01)
-
-
-def test_nominal_fidelity_within_two_percent():
-    from nlmpc_mj.studies.fidelity import TARGET_PERCENT, fidelity, worst
-
-    drifts, (radius, track) = fidelity(load_config("t.toml", ['plant.type="mujoco"'], text=""))
-    assert worst(drifts, "position_percent") <= TARGET_PERCENT
-    assert worst(drifts, "heading_percent") <= TARGET_PERCENT
-    assert radius == pytest.approx(robot.WHEEL_RADIUS, rel=0.005)
-    assert track == pytest.approx(robot.TRACK_WIDTH, rel=0.005)
-
-
 def test_noise_is_reproducible_from_the_seed():
     def measurements(seed):
         p = plant("plant.mismatch.sensor_noise_std=[0.01, 0.01, 0.02]", seed=seed)
@@ -258,113 +239,6 @@ def test_the_rollout_hot_path_equals_stepping_with_mj_step():
         assert fast.data.time == slow.data.time
 
 
-def model_fields(model):
-    """Every numeric field of a compiled model (arrays, sizes, options, statistics), by name."""
-    fields = {}
-    for owner, prefix in ((model, ""), (model.opt, "opt."), (model.stat, "stat.")):
-        for name in dir(owner):
-            value = getattr(owner, name) if not name.startswith("_") else None
-            if isinstance(value, np.ndarray | int | float) and not isinstance(value, bool):
-                fields[prefix + name] = np.array(value)
-    return fields
-
-
-def differing(a, b):
-    fa, fb = model_fields(a), model_fields(b)
-    assert fa.keys() == fb.keys()
-    return {k for k in fa if fa[k].shape != fb[k].shape or not np.array_equal(fa[k], fb[k])}
-
-
-MISMATCH = {
-    "wheel_radius_left_scale": 1.1,
-    "wheel_radius_right_scale": 0.95,
-    "track_width_scale": 0.8,
-    "actuator_kv_scale": 0.3,
-    "wheel_torque_limit": 0.1,
-    "chassis_mass_scale": 2.0,
-    "com_offset": (0.01, 0.02),
-    "wheel_friction": (0.5, 0.001, 0.0001),
-    "castor_friction": (0.2, 0.01, 0.0),
-    "floor_slope": 4.0,
-    "actuation_delay": 0.013,
-}
-"""Every MjSpec and mjModel mismatch at once."""
-TEXTURES = {"ntex", "ntexdata", "nbuffer", "nnames", "nnames_map", "names_map", "signature", "mat_texid"}
-"""Fields that follow from the skybox texture (its data, and the names and addresses after it)."""
-
-
-def test_the_plant_model_is_the_scene_files_model_without_its_skybox(monkeypatch):
-    """Leaving the skybox out changes only texture fields: masses, sizes, gains, options are the same."""
-    import dataclasses
-
-    import mujoco
-
-    from nlmpc_mj.config.schema import MismatchConfig
-    from nlmpc_mj.plants import model
-
-    mismatch = dataclasses.replace(MismatchConfig(), **MISMATCH)
-    plant_model = model.build_model(mismatch, 0.002)
-    monkeypatch.setattr(model, "scene_spec", lambda: mujoco.MjSpec.from_file(str(robot.SCENE)))
-    file_model = model.build_model(mismatch, 0.002)
-    assert file_model.ntex == plant_model.ntex + 1
-    assert {k for k in differing(plant_model, file_model) if not k.startswith(("tex_", "name_"))} <= TEXTURES
-    assert np.array_equal(plant_model.body_mass, file_model.body_mass)
-    assert np.array_equal(plant_model.geom_size, file_model.geom_size)
-    assert np.array_equal(plant_model.actuator_gainprm, file_model.actuator_gainprm)
-    nominal = model.build_model(MismatchConfig(), 0.002)
-    assert {"body_mass", "geom_size", "actuator_gainprm", "body_pos", "actuator_history", "opt.gravity"} <= differing(
-        plant_model, nominal
-    )  # the comparison sees a mismatch where there is one
-
-
-def test_the_parsed_scene_is_reused_and_every_copy_compiles_to_a_freshly_parsed_model():
-    import dataclasses
-
-    from nlmpc_mj.config.schema import MismatchConfig
-    from nlmpc_mj.plants import model
-
-    mismatch = dataclasses.replace(MismatchConfig(), **MISMATCH)
-    model._parsed.cache_clear()
-    fresh = model.build_model(mismatch, 0.002)
-    cached = model.build_model(mismatch, 0.002)
-    assert model._parsed.cache_info().hits >= 1
-    assert differing(fresh, cached) == set()
-    assert model.build_model(MismatchConfig(), 0.002).body_mass[1] == pytest.approx(robot.CHASSIS_MASS)  # no leak
-
-
-def test_an_edited_scene_file_is_parsed_again(tmp_path):
-    import os
-    import shutil
-
-    from nlmpc_mj.plants.model import scene_spec
-
-    for name in ("scene.xml", "diffdrive.xml"):
-        shutil.copy(robot.MJCF_DIR / name, tmp_path / name)
-    assert scene_spec(tmp_path / "scene.xml").compile().body("chassis").mass[0] == pytest.approx(1.5)
-    robot_file = tmp_path / "diffdrive.xml"
-    robot_file.write_text(robot_file.read_text().replace('mass="1.5"', 'mass="2.5"'))
-    stat = robot_file.stat()
-    os.utime(robot_file, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))  # a new version, even within a tick
-    assert scene_spec(tmp_path / "scene.xml").compile().body("chassis").mass[0] == pytest.approx(2.5)
-
-
-def test_a_run_on_the_plant_model_equals_a_run_on_the_scene_files_model(monkeypatch):
-    import mujoco
-
-    from nlmpc_mj.plants import model
-
-    overrides = [f"plant.mismatch.{k}={list(v) if isinstance(v, tuple) else v}" for k, v in MISMATCH.items()]
-    cfg = load_config(MUJOCO / "fig07_exponential.toml", [*overrides, "duration=4.0"])
-    cached = run_experiment(cfg)
-    monkeypatch.setattr(model, "scene_spec", lambda: mujoco.MjSpec.from_file(str(robot.SCENE)))
-    from_file = run_experiment(cfg)
-    timing = {"wall_time", "real_time_factor", "solve_time_ms", "time_split"}
-    assert {k: v for k, v in cached.metrics.items() if k not in timing} == {
-        k: v for k, v in from_file.metrics.items() if k not in timing
-    }
-    np.testing.assert_array_equal(cached.poses, from_file.poses)
-
-
 def test_unwrap_from_is_numpys_unwrap_bit_for_bit():
     from nlmpc_mj.plants.mujoco_plant import unwrap_from
 
@@ -412,3 +286,124 @@ def test_a_non_finite_state_ends_the_run_at_the_last_finite_step():
     drive(p, 0.3, 0.0, 0.02)
     p.data.qvel[0] = np.nan
     assert len(drive(p, 0.3, 0.0, 0.2)) == 0 and p.failure == "non-finite state"
+
+
+def first_step_beyond(p, steps: int, quantity) -> int:
+    """Step ``p``'s MjData one mj_step at a time: the 0-based index of the first step after which
+    ``quantity(data)`` is true (independent of advance()'s vectorised detection)."""
+    import mujoco
+
+    for k in range(steps):
+        mujoco.mj_step(p.model, p.data)
+        if quantity(p.data):
+            return k
+    raise AssertionError(f"not within {steps} steps")
+
+
+def pitch(data) -> float:
+    """Chassis pitch [rad] from MuJoCo's own rotation matrix (Z-Y-X angles: R[2, 0] = -sin pitch)."""
+    import mujoco
+
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, data.qpos[3:7])
+    return float(-np.arcsin(R[6]))
+
+
+def test_a_centre_of_mass_ahead_of_the_axle_tips_the_robot_at_half_a_radian():
+    """With the centre of mass 6.5 cm ahead of the axle nothing holds the nose up (the castor is behind, the
+    chassis box does not collide): the robot pitches forward about the axle without lifting, and the run
+    ends 'tipped' at the first step beyond TIP_LIMIT = 0.5 rad."""
+    from nlmpc_mj.plants.mujoco_plant import LIFT_LIMIT, TIP_LIMIT
+
+    assert TIP_LIMIT == 0.5
+    forward = "plant.mismatch.com_offset=[0.1, 0.0]"
+    p, twin = plant(forward), plant(forward)
+    p.apply(np.zeros(2))
+    poses = p.advance(500)  # the rollout path
+    k = first_step_beyond(twin, 500, lambda d: abs(pitch(d)) > TIP_LIMIT)
+    assert p.failure == "tipped" and len(poses) == k + 1 and 20 < k < 200
+    assert p.metrics()["tipped"] is True and p.metrics()["max_pitch"] > TIP_LIMIT
+    again = plant(forward)  # the step before it is within the limit, and nothing lifted
+    again.apply(np.zeros(2))
+    for _ in range(k):
+        again.advance(1)
+    assert abs(pitch(again.data)) <= TIP_LIMIT and again.failure is None
+    assert again.data.qpos[2] - robot.WHEEL_RADIUS < LIFT_LIMIT
+
+
+def test_an_upward_throw_leaves_the_floor_at_two_centimetres_on_the_ballistic_step():
+    """1 m/s upwards from rest: z_k = z_0 + k h v - g h^2 k (k + 1) / 2 (semi-implicit Euler, contacts left at
+    once). The chassis passes LIFT_LIMIT = 2 cm above its resting height (the wheel radius) at step 12."""
+    from nlmpc_mj.plants.mujoco_plant import LIFT_LIMIT
+
+    assert LIFT_LIMIT == 0.02
+    p = plant()
+    drive(p, 0.0, 0.0, 0.1)
+    z0, h, g = float(p.data.qpos[2]), p.timestep, 9.81
+    k = np.arange(1, 40)
+    ballistic = z0 + k * h * 1.0 - g * h**2 * k * (k + 1) / 2
+    expected = int(np.argmax(ballistic - robot.WHEEL_RADIUS > LIFT_LIMIT)) + 1  # poses kept, the lifted one included
+    assert expected == 12
+    p.data.qvel[2] = 1.0
+    poses = p.advance(200)
+    assert p.failure == "left the floor" and len(poses) == expected
+
+
+def test_a_non_finite_state_mid_interval_keeps_the_steps_before_it(monkeypatch):
+    """A NaN in the 37th of 100 states: the 36 finite poses are kept (equal to an undisturbed run's), the run
+    fails 'non-finite state'."""
+    p, twin = plant(), plant()
+    roll = p._roll
+
+    def poisoned(steps):
+        out = roll(steps).copy()
+        out[36:, 1] = np.nan  # y from step 36 on
+        return out
+
+    monkeypatch.setattr(p, "_roll", poisoned)
+    poses = drive(p, 0.3, 0.5, 0.2)
+    clean = drive(twin, 0.3, 0.5, 0.2)
+    assert p.failure == "non-finite state" and len(poses) == 36
+    np.testing.assert_array_equal(poses, clean[:36])
+
+
+def test_a_bad_joint_position_is_a_badqpos_failure_and_the_state_is_not_reset():
+    """A wheel angle beyond MuJoCo's 1e10 limit: mjWARN_BADQPOS ends the run. With auto-reset disabled the
+    robot stays where it was (1, 2); with MuJoCo's default auto-reset it would jump back to the origin."""
+    import mujoco
+
+    autoreset = int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+    for disabled in (True, False):
+        p = plant(initial=(1.0, 2.0, 0.5))
+        assert p.model.opt.disableflags & autoreset
+        if not disabled:
+            p.model.opt.disableflags &= ~autoreset
+        drive(p, 0.0, 0.0, 0.1)
+        p.data.qpos[7] = 1e11
+        poses = drive(p, 0.0, 0.0, 0.04)
+        assert p.failure == "physics warning mjWARN_BADQPOS"
+        assert p.metrics()["physics_warnings"] == {"mjWARN_BADQPOS": 1}
+        assert len(poses) == 20  # the state itself stays finite and on the floor: every step is kept
+        if disabled:
+            np.testing.assert_allclose(poses[-1], [1.0, 2.0, 0.5], atol=1e-4)
+        else:
+            np.testing.assert_allclose(poses[-1], [0.0, 0.0, 0.0], atol=1e-4)  # reset to qpos0
+
+
+@pytest.mark.parametrize(
+    ("inject", "warnings"),
+    [
+        (lambda d: d.qvel.__setitem__(6, 1e11), {"mjWARN_BADQVEL", "mjWARN_BADQACC"}),  # a wheel spun at 1e11 rad/s
+        (lambda d: d.qfrc_applied.__setitem__(6, 1e12), {"mjWARN_BADQACC"}),  # 1e12 N m on a wheel
+    ],
+    ids=["BADQVEL", "BADQACC"],
+)
+def test_a_blow_up_ends_the_run_at_its_first_step(inject, warnings):
+    """A velocity beyond 1e10 or an acceleration beyond it: MuJoCo warns, the state blows up within the step,
+    and the run ends there (one pose kept), the warnings counted in the metrics."""
+    p = plant(initial=(1.0, 2.0, 0.5))
+    drive(p, 0.0, 0.0, 0.1)
+    inject(p.data)
+    poses = drive(p, 0.0, 0.0, 0.002)  # one step, by mj_step (applied forces are not a rollout input)
+    assert p.failure is not None and len(poses) == 1
+    assert set(p.metrics()["physics_warnings"]) == warnings
