@@ -1,5 +1,6 @@
-"""The Rerun recording: read back, it holds what the run did; interrupted runs leave valid recordings;
-and the headless viewer shows the robot and the plots.
+"""The Rerun recording: read back, it holds what the run did (control- and plant-rate series, events, the
+metrics document, the outcome, failure colours); interrupted runs leave valid recordings; and the headless
+viewer shows the robot and the plots.
 
 Viewer tests (marker ``viewer``) skip, with the reason, where the headless viewer cannot render: that is
 decided once per session before them (tests/viewer_probe.py), not from a failing test's error. Each viewer
@@ -10,6 +11,7 @@ import contextlib
 import csv
 import io
 import json
+import math
 import signal
 import subprocess
 import sys
@@ -21,13 +23,15 @@ import pytest
 import rerun.chunk
 import viewer_probe
 
-from nlmpc_mj import load_config, run_experiment
+from nlmpc_mj import load_config, robot, run_experiment
 from nlmpc_mj.loggers.rerun_logger import RerunLogger, Sink, recording_id
 from nlmpc_mj.outputs.files import write_outputs
 
 ROOT = Path(__file__).resolve().parent.parent
 MUJOCO = ROOT / "experiments" / "mujoco"
 RERUN = viewer_probe.rerun_binary() or "rerun"
+OK_COLOUR, FAILED_COLOUR = (80, 160, 255), (255, 150, 40)
+"""The logger's prediction colours: blue for a successful solve, orange for a failed one."""
 
 
 def read(path: Path) -> dict[str, list]:
@@ -78,12 +82,65 @@ def recording_property(data, name: str) -> dict:
     return {k: v[0] for k, v in row.items() if not k.startswith("rerun.controls")}
 
 
+def metrics_document(data) -> dict:
+    """The JSON inside the ``metrics`` markdown document, NaN written as null like metrics.json."""
+    (batch,) = data["/metrics"]
+    assert batch.column("TextDocument:media_type").to_pylist() == [["text/markdown"]]
+    text = batch.column("TextDocument:text").to_pylist()[0][0]
+    assert text.startswith("# Metrics\n\n```json\n") and text.endswith("\n```\n"), text[:80]
+    return _nan_to_none(json.loads(text.removeprefix("# Metrics\n\n```json\n").removesuffix("```\n")))
+
+
+def _nan_to_none(value):
+    if isinstance(value, dict):
+        return {k: _nan_to_none(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_nan_to_none(v) for v in value]
+    return None if isinstance(value, float) and not math.isfinite(value) else value
+
+
+def packed(rgb: tuple[int, int, int]) -> int:
+    """An opaque colour as Rerun stores it: 0xRRGGBBAA."""
+    r, g, b = rgb
+    return (r << 24) | (g << 16) | (b << 8) | 0xFF
+
+
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     """fig07 in MuJoCo (10 s, no failure), recorded to a file, with its metrics.json and trajectory.csv."""
     out = tmp_path_factory.mktemp("rec")
     cfg = load_config(MUJOCO / "fig07_exponential.toml")
     result = run_experiment(cfg, RerunLogger(Sink(save=out / "recording.rrd")))
+    write_outputs(result, out, figure=False)
+    return out, result
+
+
+RUNAWAY = """
+name = "runaway_pushed"
+duration = 3.0
+initial_state = [0.0, 0.0, 0.0]
+initial_input = [0.0, 0.0]
+[plant]
+type = "mujoco"
+[plant.mismatch]
+push = {time = 2.0, force = [0.0, 5000.0], duration = 0.5}
+[controller]
+prediction_horizon = 5
+terminal_constraint = true
+[reference]
+type = "velocity"
+u_r = "5*(sign(t-1)+1)/2"
+w_r = "0"
+"""
+"""A run that fails twice over: the reference runs away at 5 m/s after 1 s, so the terminal constraint
+becomes infeasible a horizon (1 s) before that and solves fail from t = 0.6 s; then an absurd push at
+t = 2 s throws the robot off the floor and the run ends as failed."""
+
+
+@pytest.fixture(scope="module")
+def failing(tmp_path_factory):
+    out = tmp_path_factory.mktemp("failing")
+    result = run_experiment(load_config("runaway_pushed.toml", text=RUNAWAY), RerunLogger(Sink(save=out / "r.rrd")))
     write_outputs(result, out, figure=False)
     return out, result
 
@@ -423,3 +480,99 @@ def test_no_rrd_contradicting_save_is_an_error(tmp_path):
     )
     assert proc.returncode == 2 and "contradicts" in proc.stderr
     assert not (tmp_path / "o").exists() and not (tmp_path / "x.rrd").exists()
+
+
+def test_plant_rate_series_are_decimated_to_the_display_rate_and_match_the_run(recorded):
+    """Achieved inputs, wheel speeds and physics, logged every 17th 2-ms step (30 Hz rounded to whole steps:
+    294 rows in 10 s, not 300), agree with the run's plant-rate trajectory, commands and metrics."""
+    out, result = recorded
+    cfg, data = result.config, read(out / "recording.rrd")
+    h, every = cfg.plant.timestep, round(cfg.control_dt / cfg.plant.timestep)
+    stride = round(1.0 / (30.0 * h))
+    assert (h, stride) == (0.002, 17)
+    steps = np.arange(stride, round(cfg.duration / h) + 1, stride)  # the 17th, 34th, ... step of 5000
+    assert len(steps) == 294 and abs(len(steps) - cfg.duration * 30.0) <= 0.02 * cfg.duration * 30.0
+    series = {}
+    for entity, width in (("input/u/achieved", 1), ("input/w/achieved", 1), ("wheels", 4), ("physics", 4)):
+        cols = [scalars(data[f"/timeseries/{entity}"], i) for i in range(width)]
+        for t, _ in cols:
+            np.testing.assert_allclose(t, steps * h, atol=1e-9, err_msg=entity)
+        series[entity] = np.column_stack([v for _, v in cols])
+    np.testing.assert_allclose(result.times[steps], steps * h, atol=1e-9)
+    poses = result.poses
+    # The pose arrow is the true pose at those steps, bit for bit.
+    arrows = column(data["/xy/robot"], "Arrows3D:origins")
+    np.testing.assert_allclose(np.array([o[0] for _, o in arrows])[:, :2], poses[steps, :2], rtol=0, atol=1e-6)
+    # Achieved u, w: the chassis velocity at the step; MuJoCo's positions advance by h times it, so the
+    # backward difference of the pose recovers it (w up to the small roll and pitch).
+    d = (poses[steps] - poses[steps - 1]) / h
+    forward = d[:, 0] * np.cos(poses[steps, 2]) + d[:, 1] * np.sin(poses[steps, 2])
+    np.testing.assert_allclose(series["input/u/achieved"][:, 0], forward, atol=5e-3)
+    np.testing.assert_allclose(series["input/w/achieved"][:, 0], d[:, 2], atol=2e-2)
+    assert np.abs(series["input/u/achieved"]).max() > 1.0  # the robot drove: not a trivial match
+    # Wheel targets: the wheel speeds of the command held over that step (its control sample).
+    command = np.array(result.control.command)[(steps - 1) // every]
+    left, right = robot.wheel_speeds(command[:, 0], command[:, 1])
+    np.testing.assert_allclose(series["wheels"][:, [0, 2]], np.column_stack([left, right]), rtol=1e-12)
+    # Physics: slip and tilt sampled from the same steps the metrics summarise.
+    slip, roll, pitch = series["physics"][:, :2], series["physics"][:, 2], series["physics"][:, 3]
+    metrics = result.metrics
+    assert (slip >= 0).all() and slip.max() <= metrics["wheel_slip"]["max"] + 1e-12
+    assert slip.mean() == pytest.approx(metrics["wheel_slip"]["mean"], rel=0.1)
+    assert 0.5 * metrics["max_roll"] < np.abs(roll).max() <= metrics["max_roll"] + 1e-12
+    assert 0.5 * metrics["max_pitch"] < np.abs(pitch).max() <= metrics["max_pitch"] + 1e-12
+
+
+def test_metrics_document_and_outcome_of_a_completed_run_equal_metrics_json(recorded):
+    out, result = recorded
+    data = read(out / "recording.rrd")
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics_document(data) == {k: v for k, v in metrics.items() if k != "config"}
+    assert recording_property(data, "outcome") == {
+        "status": "completed",
+        "integrated_error": metrics["integrated_error"],
+    }
+    assert metrics["integrated_error"] == result.metrics["integrated_error"] > 0.1
+    assert "/events" not in data  # nothing went wrong, so nothing was logged as an event
+
+
+def test_a_failing_run_logs_each_failure_as_an_event_and_its_outcome(failing):
+    out, result = failing
+    data = read(out / "r.rrd")
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert (metrics["status"], metrics["steps"], metrics["solver_failures"]) == ("failed", 11, 8)
+    assert metrics["failure_reason"] in ("tipped", "left the floor")
+    records = zip(result.control.t, result.control.records, strict=True)
+    failed = [(t, rec.status) for t, rec in records if not rec.success]
+    assert [t for t, _ in failed] == pytest.approx([0.6, 0.8, 1.0, 1.2, 1.4, 1.6, 1.8, 2.0])
+    expected = [(t, "WARN", f"solver failure at t={t:.3f} s: {status}") for t, status in failed]
+    expected.append((metrics["simulated_time"], "ERROR", f"plant failed: {metrics['failure_reason']}"))
+    got = events(data)
+    assert [(level, text) for _, level, text in got] == [(level, text) for _, level, text in expected]
+    np.testing.assert_allclose([t for t, _, _ in got], [t for t, _, _ in expected], atol=1e-9)
+    assert metrics["simulated_time"] == pytest.approx(2.01)  # 5 steps into the push
+    assert metrics_document(data) == {k: v for k, v in metrics.items() if k != "config"}
+    assert recording_property(data, "outcome") == {"status": "failed", "integrated_error": metrics["integrated_error"]}
+
+
+def test_failed_solves_are_drawn_in_the_failure_colour(failing):
+    """Each prediction strip is blue where its solve succeeded and orange where it failed."""
+    out, result = failing
+    colours = column(read(out / "r.rrd")["/xy/prediction"], "LineStrips3D:colors")
+    assert [t for t, _ in colours] == pytest.approx(result.control.t)
+    want = [packed(OK_COLOUR if rec.success else FAILED_COLOUR) for rec in result.control.records]
+    assert [c[0] for _, c in colours] == want
+    assert want.count(packed(OK_COLOUR)) == 3 and want.count(packed(FAILED_COLOUR)) == 8
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="logger bug: RerunLogger.end logs float(metrics.get('integrated_error') or np.nan), so an integrated "
+    "error of exactly 0.0 becomes NaN in the outcome property",
+)
+def test_the_outcome_of_a_run_with_no_error_says_zero(tmp_path):
+    """Astolfi's law started at its setpoint never moves: the integrated error is exactly 0."""
+    cfg = load_config(ROOT / "experiments" / "paper" / "fig04_astolfi.toml", ["initial_state=[0.0, 0.0, 0.0]"])
+    result = run_experiment(cfg, RerunLogger(Sink(save=tmp_path / "r.rrd")))
+    assert result.metrics["integrated_error"] == 0.0
+    assert recording_property(read(tmp_path / "r.rrd"), "outcome")["integrated_error"] == 0.0
