@@ -1,0 +1,86 @@
+"""The non-editable install: the wheel carries the package with its experiments/ and mjcf/, and runs from
+another folder with nothing of the checkout on the path."""
+
+import json
+import subprocess
+import sys
+import zipfile
+
+import pytest
+from paths import EXPERIMENTS, MJCF, ROOT
+
+pytestmark = pytest.mark.slow
+
+MARK = "packaged-copy-marker"
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory):
+    """The wheel built from this checkout (`pip wheel --no-deps .`), unpacked into a folder: the files
+    `pip install .` would put in site-packages."""
+    build = tmp_path_factory.mktemp("wheel")
+    proc = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet", "-w", str(build), str(ROOT)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    (wheel,) = build.glob("nlmpc_mj-*.whl")
+    site = tmp_path_factory.mktemp("site")
+    with zipfile.ZipFile(wheel) as archive:
+        archive.extractall(site)
+    return site
+
+
+def python(site, cwd, *args):
+    """``python *args`` in ``cwd`` with only the unpacked wheel added to the path (PYTHONPATH comes before
+    site-packages, where the editable install's path hook is)."""
+    import os
+
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    return subprocess.run([sys.executable, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+
+
+def test_the_wheel_ships_every_experiment_and_the_mjcf(site):
+    packaged = site / "nlmpc_mj"
+    shipped = {p.relative_to(packaged / "experiments") for p in (packaged / "experiments").rglob("*.toml")}
+    assert shipped == {p.relative_to(EXPERIMENTS) for p in EXPERIMENTS.rglob("*.toml")} and len(shipped) >= 19
+    for name in ("scene.xml", "diffdrive.xml"):
+        assert (packaged / "mjcf" / name).read_bytes() == (MJCF / name).read_bytes()
+
+
+def test_the_installed_package_lists_and_runs_its_own_experiments_from_another_folder(site, tmp_path):
+    """The packaged copies are marked (a description, a shorter duration): `list` and `run` must show the marks,
+    so they read the installed files and not the checkout's."""
+    packaged = site / "nlmpc_mj"
+    fig07 = packaged / "experiments" / "mujoco" / "fig07_exponential.toml"
+    text = fig07.read_text()
+    assert "duration = 10.0" in text
+    fig07.write_text(
+        text.replace("duration = 10.0", "duration = 0.6").replace('description = "', f'description = "{MARK} ')
+    )
+    where = python(
+        site,
+        tmp_path,
+        "-c",
+        "import nlmpc_mj, nlmpc_mj.robot as r; from nlmpc_mj.config.experiments import experiments_root as e; "
+        "print(nlmpc_mj.__file__); print(e()); print(r.SCENE)",
+    )
+    assert where.returncode == 0, where.stderr
+    assert where.stdout.split() == [
+        str(packaged / "__init__.py"),
+        str(packaged / "experiments"),
+        str(packaged / "mjcf" / "scene.xml"),
+    ]
+    listed = python(site, tmp_path, "-m", "nlmpc_mj.cli", "list")
+    assert listed.returncode == 0, listed.stderr
+    lines = {line.split()[0]: line for line in listed.stdout.splitlines()}
+    assert MARK in lines["mujoco/fig07_exponential"] and len(lines) == len(list(EXPERIMENTS.rglob("*.toml")))
+    run = python(site, tmp_path, "-m", "nlmpc_mj.cli", "run", "mujoco/fig07_exponential", "--out", "out", "--no-rrd")
+    assert run.returncode == 0, run.stderr
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert metrics["steps"] == 3 and metrics["status"] == "completed"  # 0.6 s at 0.2 s: the packaged file's
+    assert metrics["config"]["plant"]["type"] == "mujoco" and metrics["physics_warnings"] == {}
+    assert (tmp_path / "out" / "figure.png").read_bytes()[:4] == b"\x89PNG"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # nothing else written in the working folder
