@@ -551,6 +551,10 @@ def test_a_failing_run_logs_each_failure_as_an_event_and_its_outcome(failing):
     assert [(level, text) for _, level, text in got] == [(level, text) for _, level, text in expected]
     np.testing.assert_allclose([t for t, _, _ in got], [t for t, _, _ in expected], atol=1e-9)
     assert metrics["simulated_time"] == pytest.approx(2.01)  # 5 steps into the push
+    # Plant-rate series stop with the plant: every 17th of the 1005 steps run, up to 2.006 s.
+    for entity in ("wheels", "physics", "input/u/achieved"):
+        t, _ = scalars(data[f"/timeseries/{entity}"])
+        np.testing.assert_allclose(t, 0.034 * np.arange(1, 1005 // 17 + 1), atol=1e-9, err_msg=entity)
     assert metrics_document(data) == {k: v for k, v in metrics.items() if k != "config"}
     assert recording_property(data, "outcome") == {"status": "failed", "integrated_error": metrics["integrated_error"]}
 
