@@ -71,8 +71,14 @@ def column(batches, name: str) -> list:
 
 def events(data) -> list[tuple[float, str, str]]:
     """The ``events`` text log: (sim_time [s], level, text) per entry, in time order."""
-    levels = dict(column(data.get("/events", []), "TextLog:level"))
-    return [(t, levels[t][0], text[0]) for t, text in column(data.get("/events", []), "TextLog:text")]
+    rows = []
+    for rb in data.get("/events", []):
+        if "TextLog:text" in rb.schema.names:
+            times = [t.total_seconds() for t in rb.column("sim_time").to_pylist()]
+            levels = [level[0] for level in rb.column("TextLog:level").to_pylist()]
+            texts = [text[0] for text in rb.column("TextLog:text").to_pylist()]
+            rows += list(zip(times, levels, texts, strict=True))
+    return sorted(rows, key=lambda row: row[0])
 
 
 def recording_property(data, name: str) -> dict:
