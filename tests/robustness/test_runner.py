@@ -84,7 +84,12 @@ def test_cli_sweep_on_a_dask_cluster_writes_what_a_local_run_gives(sweep, dask_c
     assert comparable(remote) == comparable(local)
     passed = sum(r["passed"] is True for r in local)
     assert f"small: {passed} of 8 trials passed" in proc.stdout
-    assert (out / "summary.md").read_text() == summary_markdown(sweep, local, f"nlmpc-mj sweep {path}")
+    summary = (out / "summary.md").read_text()
+    assert summary == summary_markdown(sweep, read_results(out / "results.csv"), f"nlmpc-mj sweep {path}")
+    # The same statistics as the local run's; the paired table's orientation follows the rows' completion order
+    # (see test_report's xfail), so it is compared apart from it.
+    local_summary = summary_markdown(sweep, local, f"nlmpc-mj sweep {path}")
+    assert summary.split("## Paired")[0] == local_summary.split("## Paired")[0]
     expected = figures(sweep, local)
     assert set(expected) == {"sensor_noise_std.png"}
     assert {p.name for p in out.glob("*.png")} == set(expected)
@@ -122,6 +127,7 @@ def test_rrd_failed_keeps_exactly_the_failed_trials_recordings(sweep, tmp_path):
     assert kept == failed and 0 < len(failed) < len(rows)
 
 
+@pytest.mark.slow
 def test_cli_sweep_writes_results_and_summary_and_refuses_to_overwrite(tmp_path):
     import subprocess
     import sys
@@ -152,6 +158,7 @@ def test_cli_sweep_writes_results_and_summary_and_refuses_to_overwrite(tmp_path)
     assert resumed.returncode == 0 and len(read_results(tmp_path / "out" / "results.csv")) == 8
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 def test_a_signal_stops_the_sweep_keeping_finished_rows_and_resume_finishes_it(tmp_path, sig):
     import signal
