@@ -12,6 +12,7 @@ import csv
 import io
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -153,8 +154,11 @@ def failing(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def can_render():
-    """Skip (with what is missing and how to get it) unless the headless viewer renders on this machine."""
+    """Skip (with what is missing and how to get it) unless the headless viewer renders on this machine; fail
+    instead where NLMPC_MJ_REQUIRE_VIEWER is set (a machine that must run them)."""
     reason = viewer_probe.cannot_render()
+    if reason is not None and os.environ.get("NLMPC_MJ_REQUIRE_VIEWER"):
+        pytest.fail(f"NLMPC_MJ_REQUIRE_VIEWER is set, but {reason}")
     if reason is not None:
         pytest.skip(reason)
 

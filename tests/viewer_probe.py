@@ -7,6 +7,9 @@ looks for the cause, not at the error's wording: the ``rerun`` binary, a Vulkan 
 then a real probe, a headless viewer spawned on a free port asked for a tiny screenshot. The first step
 that fails gives the skip reason, with what is missing and how to get it.
 
+Where the viewer tests must run (CI, which installs Mesa), set NLMPC_MJ_REQUIRE_VIEWER=1: the same reason
+then fails them instead of skipping them.
+
 Also here: free ports (two suites running at once must not share a viewer) and readiness polling.
 """
 
@@ -15,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
+import re
 import shutil
 import socket
 import sys
@@ -91,6 +95,7 @@ def wait_until(check: Callable[[], T], timeout: float, what: str, interval: floa
 
 def _panic_line(log: str) -> str:
     """The viewer's own words on why it stopped: its panic message, else its last error line."""
+    log = re.sub(r"\x1b\[[0-9;]*m", "", log)  # its colour codes
     lines = [line.strip() for line in log.splitlines() if line.strip()]
     for marker in ("panicked at", "ERROR", "error:"):
         found = [line for line in lines if marker in line]
