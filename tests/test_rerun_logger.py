@@ -579,11 +579,6 @@ def test_failed_solves_are_drawn_in_the_failure_colour(failing):
     assert want.count(packed(OK_COLOUR)) == 3 and want.count(packed(FAILED_COLOUR)) == 8
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="logger bug: RerunLogger.end logs float(metrics.get('integrated_error') or np.nan), so an integrated "
-    "error of exactly 0.0 becomes NaN in the outcome property",
-)
 def test_the_outcome_of_a_run_with_no_error_says_zero(tmp_path):
     """Astolfi's law started at its setpoint never moves: the integrated error is exactly 0."""
     cfg = load_config(ROOT / "experiments" / "paper" / "fig04_astolfi.toml", ["initial_state=[0.0, 0.0, 0.0]"])

@@ -270,11 +270,10 @@ class RerunLogger:
         self.rec.log(
             "metrics", rr.TextDocument(_metrics_markdown(summary), media_type=rr.MediaType.MARKDOWN), static=True
         )
+        error = metrics.get("integrated_error")
         self.rec.send_property(
             "outcome",
-            rr.AnyValues(
-                status=str(metrics.get("status")), integrated_error=float(metrics.get("integrated_error") or np.nan)
-            ),
+            rr.AnyValues(status=str(metrics.get("status")), integrated_error=np.nan if error is None else float(error)),
         )
         self.rec.flush()
         self.rec.disconnect()
