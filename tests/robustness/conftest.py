@@ -15,8 +15,9 @@ def sweep(tmp_path):
 
 @pytest.fixture(scope="session")
 def dask_cluster():
-    """A local Dask cluster of 2 single-threaded worker processes (random ports: concurrent sessions coexist)."""
+    """A local Dask cluster of 2 single-threaded worker processes, on random ports (its HTTP server too), so that
+    concurrent sessions coexist."""
     distributed = pytest.importorskip("distributed")
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
     with cluster:
         yield cluster
