@@ -4,6 +4,7 @@ CVaR, spread across replicates, paired comparisons, plots."""
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -113,14 +114,23 @@ class PairedComparison:
     p_value: float
 
 
-def paired_comparisons(rows: list[dict[str, Any]], level: str = "montecarlo") -> list[PairedComparison]:
-    """Every pair of controllers on ``level``'s rows, paired by seed (one seed per draw and replicate)."""
+def paired_comparisons(
+    rows: list[dict[str, Any]], level: str = "montecarlo", order: Sequence[str] = ()
+) -> list[PairedComparison]:
+    """Every pair of controllers on ``level``'s rows, paired by seed (one seed per draw and replicate).
+
+    Args:
+        rows: results.csv's rows, in any order (a sweep writes them as trials finish).
+        level: The level whose rows are paired.
+        order: Controller names in the sweep file's order; a pair (a, b) has a before b in it. Names not
+            in ``order`` follow, sorted. The result does not depend on the order of ``rows``.
+    """
     by: dict[str, dict[Any, bool]] = defaultdict(dict)
     for r in rows:
         if str(r["level"]) == level:
             by[str(r["controller"])][r["seed"]] = r.get("passed") is True
     out = []
-    names = list(by)
+    names = [n for n in order if n in by] + sorted(set(by) - set(order))
     for i, a in enumerate(names):
         for b in names[i + 1 :]:
             seeds = sorted(set(by[a]) & set(by[b]))
@@ -183,7 +193,7 @@ def summary_markdown(sweep: Sweep, rows: list[dict[str, Any]], command: str) -> 
             f"{_g(s['final_median'])} | {_ci(s['final_ci'])} | {_g(s['ie_cvar90'])} | {_g(s['ie_cv'])} | "
             f"{spread_flag(s)} | {_g(s['solver_failure_rate'])} |"
         )
-    pairs = paired_comparisons(rows)
+    pairs = paired_comparisons(rows, order=list(sweep.controllers))
     if pairs:
         lines += [
             "",

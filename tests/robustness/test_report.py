@@ -196,12 +196,6 @@ def test_a_two_key_grid_gives_a_heat_map_per_controller(tmp_path):
         assert colour_pixels(image, colour, tol=0.03) > 2 * 5000  # two panels, each cell about 150 x 130 px
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: report.paired_comparisons (nlmpc_mj/robustness/report.py, the loop over rows at line 119) names "
-    "controllers a and b in the order they first appear in the rows, i.e. results.csv's completion order, so the "
-    "same results give a summary.md whose paired table has a and b swapped and the difference's sign flipped",
-)
 def test_the_summary_does_not_depend_on_the_order_of_the_rows(replicated):
     """results.csv is written in completion order (workers, a cluster, a resume); the summary must not be."""
     sweep, results = replicated

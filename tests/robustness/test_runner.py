@@ -86,10 +86,7 @@ def test_cli_sweep_on_a_dask_cluster_writes_what_a_local_run_gives(sweep, dask_c
     assert f"small: {passed} of 8 trials passed" in proc.stdout
     summary = (out / "summary.md").read_text()
     assert summary == summary_markdown(sweep, read_results(out / "results.csv"), f"nlmpc-mj sweep {path}")
-    # The same statistics as the local run's; the paired table's orientation follows the rows' completion order
-    # (see test_report's xfail), so it is compared apart from it.
-    local_summary = summary_markdown(sweep, local, f"nlmpc-mj sweep {path}")
-    assert summary.split("## Paired")[0] == local_summary.split("## Paired")[0]
+    assert summary == summary_markdown(sweep, local, f"nlmpc-mj sweep {path}")  # the local run's, paired table too
     expected = figures(sweep, local)
     assert set(expected) == {"sensor_noise_std.png"}
     assert {p.name for p in out.glob("*.png")} == set(expected)
