@@ -227,7 +227,8 @@ def render() -> str:
         "Sweep files (`nlmpc-mj sweep`, `nlmpc-mj margin`) have keys of their own: see",
         '[robustness.md, Sweep files](robustness.md#sweep-files). The `"robot"` values of',
         "`controller.du_max` and `controller.lateral_accel_max` are derived in",
-        "[robot_limits.md](robot_limits.md).",
+        "[robot_limits.md](robot_limits.md). How the loader validates a file, and what the resolved types",
+        "mean: [config_validation.md](config_validation.md).",
     ]
     for section in sections():
         lines += ["", f"## `{section.title}`" if section.table else "## Top level", ""]
