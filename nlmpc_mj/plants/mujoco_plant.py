@@ -193,8 +193,12 @@ class MujocoPlant:
         tilted = np.flatnonzero(np.maximum(np.abs(pitch), np.abs(roll)) > TIP_LIMIT)
         lifted = np.flatnonzero(qpos[:, 2] - self._rest_height > LIFT_LIMIT)
         for index, reason in ((tilted, "tipped"), (lifted, "left the floor")):
-            if len(index) and (self.failure is None or index[0] < n):
-                n, self.failure = int(index[0]) + 1, reason
+            if len(index) and index[0] < n:
+                n = int(index[0]) + 1
+                # A fatal warning of this interval is the cause (a blow-up also tilts and lifts the
+                # chassis); MuJoCo counts warnings per call, not per step, so only the state truncates.
+                if self.failure is None or not self.failure.startswith("physics warning"):
+                    self.failure = reason
         qpos, qvel = qpos[:n], qvel[:n]
         poses = np.empty((n, 3))
         poses[:, :2] = qpos[:, :2]

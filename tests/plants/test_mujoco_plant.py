@@ -400,10 +400,11 @@ def test_a_bad_joint_position_is_a_badqpos_failure_and_the_state_is_not_reset():
 )
 def test_a_blow_up_ends_the_run_at_its_first_step(inject, warnings):
     """A velocity beyond 1e10 or an acceleration beyond it: MuJoCo warns, the state blows up within the step,
-    and the run ends there (one pose kept), the warnings counted in the metrics."""
+    and the run ends there (one pose kept), the warnings counted in the metrics. The reason is the warning
+    (BADQACC comes first in MuJoCo's order), not the tilt or lift that the blown-up state also shows."""
     p = plant(initial=(1.0, 2.0, 0.5))
     drive(p, 0.0, 0.0, 0.1)
     inject(p.data)
     poses = drive(p, 0.0, 0.0, 0.002)  # one step, by mj_step (applied forces are not a rollout input)
-    assert p.failure is not None and len(poses) == 1
+    assert p.failure == "physics warning mjWARN_BADQACC" and len(poses) == 1
     assert set(p.metrics()["physics_warnings"]) == warnings
