@@ -7,16 +7,21 @@ compares like with like). Every (controller, key, direction) search is advanced 
 replicates of each value it asks for run as separate tasks on the executor, so all searches and
 replicates share the workers. The search assumes the passing region around nominal is an interval. It
 checks the nominal value and the range end first: a search that passes at the end is "> range".
+
+A replicate whose worker process dies is retried once alone, as a sweep's trial is (docs/faults.md); one
+that kills its worker again, or raises, has no result and counts as a failing replicate. Such replicates
+are counted (:attr:`Evaluation.lost`), named in margins.md, and make :func:`exit_status` 3.
 """
 
 from __future__ import annotations
 
 import json
-from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
+from collections import deque
+from concurrent.futures import Executor
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from nlmpc_mj.robustness.runner import run_trial
+from nlmpc_mj.robustness.runner import EXIT_INCOMPLETE, RESULT_STATUSES, Crash, Failure, Task, run_tasks, run_trial
 from nlmpc_mj.robustness.spec import MarginSpec, Sweep, Trial, linked, margin_replicates, toml_literal
 from nlmpc_mj.robustness.stats import wilson_interval
 
@@ -30,12 +35,16 @@ class Evaluation:
         passed: Replicates that passed.
         trials: Replicates run.
         first_failure: The reason of the first failing replicate ("" if none failed).
+        lost: Replicates without a result (their worker died twice, or they raised), counted as failing.
+        lost_reason: Why the first of them has none ("" if none).
     """
 
     value: float
     passed: int
     trials: int
     first_failure: str = ""
+    lost: int = 0
+    lost_reason: str = ""
 
     def passes(self, rate: float) -> bool:
         """At least ``rate`` of the replicates passed."""
@@ -78,6 +87,11 @@ class Margin:
     @property
     def first_failure(self) -> str:
         return self.bad.first_failure if self.bad is not None else ""
+
+    @property
+    def lost(self) -> int:
+        """Replicates of the search without a result (crashed or raised), counted as failing."""
+        return sum(e.lost for e in self.history)
 
 
 class Search:
@@ -142,7 +156,7 @@ class Search:
         )
 
 
-def run_margins(sweep: Sweep, pool: Executor) -> list[Margin]:
+def run_margins(sweep: Sweep, pool: Executor | Any) -> list[Margin]:
     """Every (controller, margin key, direction) search, their replicates in parallel on ``pool``."""
     searches: list[Search] = []
     commons: dict[str, list[str]] = {}
@@ -155,16 +169,17 @@ def run_margins(sweep: Sweep, pool: Executor) -> list[Margin]:
                 if end != spec.nominal:
                     searches.append(Search(controller, key, direction, spec, sweep.margin_pass_rate))
     replicates = margin_replicates(sweep)
-    pending: dict[Future, tuple[Search, float]] = {}
-    rows: dict[int, list[dict[str, Any]]] = {}
+    tasks: deque[Task[tuple[int, float, int]]] = deque()
+    rows: dict[int, dict[int, dict[str, Any]]] = {}
     counter = 0
 
-    def submit(search: Search) -> None:
+    def submit(s: int) -> None:
         nonlocal counter
+        search = searches[s]
         value = search.next_value()
         if value is None:
             return
-        rows[id(search)] = []
+        rows[s] = {}
         settings = [f"{k}={toml_literal(float(value))}" for k in linked(search.key)]
         for r, (seed, perturbation) in enumerate(replicates):
             counter += 1
@@ -178,26 +193,22 @@ def run_margins(sweep: Sweep, pool: Executor) -> list[Margin]:
             }
             extra = [f"{k}={toml_literal(v)}" for k, v in perturbation.items()]
             overrides = [*commons[search.controller], *settings, *extra, f"seed={seed}"]
-            future = pool.submit(
-                run_trial, str(sweep.base), overrides, trial, sweep.criterion.final_position_error, None
-            )
-            pending[future] = (search, value)
+            args = (str(sweep.base), overrides, trial, sweep.criterion.final_position_error, None)
+            tasks.append(((s, value, r), run_trial, args))
 
-    for search in searches:
-        submit(search)
-    while pending:
-        done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
-        for future in done:
-            search, value = pending.pop(future)
-            try:
-                row = future.result()
-            except Exception as exc:  # the worker itself died: a failed replicate
-                row = {"passed": False, "error": f"worker failed: {type(exc).__name__}: {exc}"}
-            batch = rows[id(search)]
-            batch.append(row)
-            if len(batch) == len(replicates):
-                search.record(_evaluation(value, batch))
-                submit(search)
+    for s in range(len(searches)):
+        submit(s)
+    for (s, value, r), outcome in run_tasks(pool, tasks):
+        if isinstance(outcome, Crash | Failure):  # no result: a failing replicate
+            row = {"passed": False, "status": "crashed" if isinstance(outcome, Crash) else "error"}
+            row["error"] = outcome.reason
+        else:
+            row = outcome
+        batch = rows[s]
+        batch[r] = row
+        if len(batch) == len(replicates):
+            searches[s].record(_evaluation(value, [batch[i] for i in sorted(batch)]))
+            submit(s)
     return [s.result for s in searches if s.result is not None]
 
 
@@ -207,7 +218,27 @@ def _evaluation(value: float, batch: list[dict[str, Any]]) -> Evaluation:
     if failures:
         r = failures[0]
         reason = str(r.get("failure_reason") or r.get("error") or f"final error {r.get('final_position_error')}")
-    return Evaluation(float(value), len(batch) - len(failures), len(batch), reason)
+    lost = [r for r in batch if "status" in r and r["status"] not in RESULT_STATUSES]
+    lost_reason = str(lost[0].get("error") or lost[0]["status"]) if lost else ""
+    return Evaluation(float(value), len(batch) - len(failures), len(batch), reason, len(lost), lost_reason)
+
+
+def exit_status(margins: list[Margin]) -> int:
+    """The margin command's exit status: 0 if every replicate ran to a result, else 3
+    (:data:`~nlmpc_mj.robustness.runner.EXIT_INCOMPLETE`): some crashed its worker twice or raised."""
+    return EXIT_INCOMPLETE if any(m.lost for m in margins) else 0
+
+
+def exit_message(margins: list[Margin]) -> str:
+    """One line for stderr on the replicates without a result ("" if none)."""
+    lost = sum(m.lost for m in margins)
+    if not lost:
+        return ""
+    first = next(e for m in margins for e in m.history if e.lost)
+    return (
+        f"{lost} of {sum(m.trials for m in margins)} margin replicates have no result (counted as failing); "
+        f"first at {first.value:g}: {first.lost_reason}"
+    )
 
 
 def margins_markdown(sweep: Sweep, margins: list[Margin], command: str) -> str:
@@ -238,6 +269,13 @@ def margins_markdown(sweep: Sweep, margins: list[Margin], command: str) -> str:
             )
     trials = sum(m.trials for m in margins)
     lines += ["", f"{len(margins)} searches, {trials} trials."]
+    lost = sum(m.lost for m in margins)
+    if lost:
+        lines += [
+            "",
+            f"{lost} replicates had no result (their worker process died twice, or the trial raised) and count as "
+            f"failing: {exit_message(margins)}.",
+        ]
     return "\n".join(lines) + "\n"
 
 

@@ -2,19 +2,32 @@
 
 Only plain data crosses process boundaries: each worker builds its own controller and plant from the
 config. A trial that raises or blows up is a row with its reason; the sweep goes on.
+
+A worker process that dies (SIGKILL from the out-of-memory killer, a segfault in a compiled library)
+costs at most its own trial (docs/faults.md): the local pool keeps one task per worker in flight, so
+that when a worker dies the tasks in flight are the only suspects; the pool is replaced, each suspect
+is rerun once alone in a fresh single-worker pool, and one whose worker dies again is a ``crashed``
+row with how it died. The rest of the sweep goes on. On Dask, the scheduler reruns a lost worker's
+tasks itself, and a task that kills too many workers (its ``allowed-failures``) is a ``crashed`` row.
 """
 
 from __future__ import annotations
 
 import contextlib
 import csv
+import io
 import math
 import os
-from collections.abc import Callable, Iterator, Mapping
-from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
-from dataclasses import asdict
+import re
+import signal
+import time
+from collections import deque
+from collections.abc import Callable, Generator, Hashable, Iterator, Mapping
+from concurrent.futures import ALL_COMPLETED, FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ParamSpec, TypeVar
 
 from nlmpc_mj.errors import OutputError
 from nlmpc_mj.robustness.spec import Sweep, Trial, linked
@@ -49,6 +62,14 @@ METRIC_COLUMNS = [
     "other_time",
 ]
 SINGLE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+P = ParamSpec("P")
+T = TypeVar("T")
+K = TypeVar("K", bound=Hashable)
+RESULT_STATUSES = ("completed", "failed")
+"""Statuses of a trial that ran to a result; any other row (error, crashed) is rerun by --resume."""
+EXIT_INCOMPLETE = 3
+"""Exit status of a sweep or margin search where some trial has no result: it crashed its worker (twice) or
+raised. 0 means every trial ran to a result; 1 is an error, 2 bad input, 130 an interruption."""
 
 
 def columns(sweep: Sweep) -> list[str]:
@@ -129,7 +150,8 @@ def _flatten(m: Mapping[str, Any]) -> dict[str, Any]:
 
 @contextlib.contextmanager
 def executor(workers: int, cluster: str | None = None, timeout: float = 10.0) -> Iterator[Executor]:
-    """A local process pool (single-threaded BLAS in the workers), or a Dask cluster's executor.
+    """A local process pool (single-threaded BLAS in the workers) that survives dead workers, or a Dask
+    cluster's executor.
 
     Args:
         workers: Local worker processes (ignored with a cluster).
@@ -151,12 +173,9 @@ def executor(workers: int, cluster: str | None = None, timeout: float = 10.0) ->
             client.close()
         return
     saved = {k: os.environ.get(k) for k in SINGLE_THREAD}
-    os.environ.update(SINGLE_THREAD)  # inherited by the workers; this process has its pools already
+    os.environ.update(SINGLE_THREAD)  # inherited by the workers (and their replacements) while the pool lives
     try:
-        import multiprocessing
-
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_ignore_sigint) as pool:
+        with LocalPool(workers) as pool:
             yield pool
     finally:
         for k, v in saved.items():
@@ -168,35 +187,212 @@ def executor(workers: int, cluster: str | None = None, timeout: float = 10.0) ->
 
 def _ignore_sigint() -> None:
     """Workers leave Ctrl-C to the main process, which stops the sweep and keeps finished rows."""
-    import signal
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _process_pool(workers: int) -> ProcessPoolExecutor:
+    import multiprocessing
+
+    context = multiprocessing.get_context("spawn")
+    return ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_ignore_sigint)
+
+
+class LocalPool(Executor):
+    """A local process pool (spawned workers that ignore SIGINT) that can be replaced when a worker dies.
+
+    A dead worker breaks a :class:`ProcessPoolExecutor` for good: every task it holds fails with
+    BrokenProcessPool. :func:`run_tasks` then calls :meth:`renew` and reruns the suspects with
+    :meth:`run_alone`.
+    """
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        self._pool = _process_pool(workers)
+
+    def submit(self, fn: Callable[P, T], /, *args: P.args, **kwargs: P.kwargs) -> Future[T]:
+        return self._pool.submit(fn, *args, **kwargs)
+
+    def renew(self) -> None:
+        """Replace the (broken) pool by a fresh one."""
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._pool = _process_pool(self.workers)
+
+    def run_alone(self, fn: Callable[..., Any], *args: Any) -> Any:
+        """Run one task in a fresh single-worker pool: its result, or :class:`Crash` if its worker died.
+
+        Alone, the task's worker is the only process that can die, so its exit code says how: -N for
+        signal N (multiprocessing's convention), or the status it exited with.
+        """
+        with _process_pool(1) as solo:
+            future = solo.submit(fn, *args)
+            # the spawn start method starts the worker in submit; keep it to read its exit code
+            processes = list((getattr(solo, "_processes", None) or {}).values())
+            wait([future])
+        # the pool's shutdown has joined its worker (the break is reported before the worker is reaped)
+        outcome = _outcome(future)
+        if not isinstance(outcome, _Broken):
+            return outcome
+        deadline = time.monotonic() + 5.0
+        while any(p.exitcode is None for p in processes) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        codes = [p.exitcode for p in processes]
+        return Crash(_death(codes[0] if len(codes) == 1 else None) + " when rerun alone")
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        self._pool.shutdown(wait=wait, cancel_futures=cancel_futures)
+
+
+def _death(code: int | None) -> str:
+    """How a worker process ended, from its exit code."""
+    if code is not None and code < 0:
+        try:
+            return f"worker killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"worker killed by signal {-code}"
+    if code:
+        return f"worker exited with status {code}"
+    return "worker died"
+
+
+@dataclass(frozen=True)
+class Crash:
+    """A task whose worker process died under it (on its retry alone, or on Dask on every attempt).
+
+    Attributes:
+        reason: How, e.g. "worker killed by SIGKILL".
+    """
+
+    reason: str
+
+
+@dataclass(frozen=True)
+class Failure:
+    """A task that did not return: the executor raised (other than a dead worker), e.g. a lost cluster."""
+
+    reason: str
+
+
+Task = tuple[K, Callable[..., Any], tuple[Any, ...]]
+"""A task of :func:`run_tasks`: its key, the function, its arguments."""
+
+
+def run_tasks(pool: Executor | Any, tasks: list[Task[K]] | deque[Task[K]]) -> Generator[tuple[K, Any], None, None]:
+    """Run ``(key, fn, args)`` tasks on ``pool``; yield ``(key, outcome)`` as each finishes, exactly once.
+
+    The outcome is the task's return value, :class:`Crash` if it killed its worker, or :class:`Failure`
+    if the executor raised otherwise. ``tasks`` may grow while this runs (pass a deque and append to it):
+    it is read as slots free up.
+
+    On a :class:`LocalPool`, at most one task per worker is in flight, so when a worker dies the tasks in
+    flight are exactly the suspects (the dead worker's task and those that shared the broken pool). The
+    pool is replaced; each suspect is rerun once, alone, and a suspect whose worker dies alone too is a
+    :class:`Crash`; the others give their normal outcome (a trial is deterministic: the same row). The
+    remaining tasks then go on in the fresh pool. On Dask the scheduler reruns a lost worker's tasks; a
+    task that killed its ``allowed-failures`` workers raises KilledWorker: a :class:`Crash`. Any other
+    executor just runs the tasks (no retry). Closing the generator cancels the tasks not yet finished.
+    """
+    queue = tasks if isinstance(tasks, deque) else deque(tasks)
+    local = isinstance(pool, LocalPool)
+    limit = pool.workers if isinstance(pool, LocalPool) else None
+    inflight: dict[Future, Task[K]] = {}
+    suspects: deque[Task[K]] = deque()
+    try:
+        while queue or inflight or suspects:
+            if suspects and not inflight:  # after a break: each suspect alone, before anything else
+                key, fn, args = suspects.popleft()
+                assert isinstance(pool, LocalPool)
+                yield key, pool.run_alone(fn, *args)
+                continue
+            broken = False
+            while not suspects and queue and (limit is None or len(inflight) < limit):
+                key, fn, args = queue.popleft()
+                try:
+                    inflight[pool.submit(fn, *args)] = (key, fn, args)
+                except BrokenProcessPool:  # it broke since the last wait
+                    if not local:
+                        raise
+                    queue.appendleft((key, fn, args))
+                    broken = True
+                    break
+            if not inflight:
+                if broken:
+                    assert isinstance(pool, LocalPool)
+                    pool.renew()
+                continue
+            done, _ = wait(list(inflight), return_when=ALL_COMPLETED if broken else FIRST_COMPLETED)
+            for future in done:
+                key, fn, args = inflight.pop(future)
+                outcome = _outcome(future)
+                if isinstance(outcome, _Broken) and local:
+                    suspects.append((key, fn, args))
+                    broken = True
+                else:
+                    yield key, Failure(outcome.reason) if isinstance(outcome, _Broken) else outcome
+            if broken:  # every task left in the broken pool fails too: they are all suspects
+                done, _ = wait(list(inflight))
+                for future in done:
+                    key, fn, args = inflight.pop(future)
+                    outcome = _outcome(future)
+                    if isinstance(outcome, _Broken):
+                        suspects.append((key, fn, args))
+                    else:
+                        yield key, outcome
+                assert isinstance(pool, LocalPool)
+                pool.renew()
+    finally:
+        for future in inflight:
+            future.cancel()
+
+
+@dataclass(frozen=True)
+class _Broken:
+    """The outcome of a task of a process pool broken by a dead worker (its own or another task's)."""
+
+    reason: str = "worker failed: BrokenProcessPool: a worker process died"
+
+
+def _outcome(future: Future) -> Any:
+    if future.cancelled():
+        return Failure("worker failed: the task was cancelled")
+    exc = future.exception()
+    if exc is None:
+        return future.result()
+    if isinstance(exc, BrokenProcessPool):
+        return _Broken(f"worker failed: BrokenProcessPool: {exc}")
+    if type(exc).__name__ == "KilledWorker":  # distributed.scheduler.KilledWorker, without importing Dask
+        found = re.search(r"on (\d+) different workers", str(exc))
+        attempts = f" ({found.group(1)} workers)" if found else ""
+        return Crash(f"worker died on every attempt{attempts}: Dask KilledWorker, see the workers' logs")
+    return Failure(f"worker failed: {type(exc).__name__}: {exc}")
+
+
 def completed_indices(results: Path) -> set[int]:
-    """Trial indices already finished in a results.csv (for --resume); interrupted rows are rerun."""
+    """Trial indices with a result in a results.csv (for --resume): its last row for the trial has status
+    completed or failed. Trials whose row is an error or a crash are rerun (interrupted ones have no row)."""
     if not results.exists():
         return set()
-    with results.open(newline="") as handle:
-        return {
-            int(row["index"])
-            for row in csv.DictReader(handle)
-            if row.get("index", "").isdigit()
-            and row.get("status") != "interrupted"
-            and not row.get("error", "").startswith("worker failed")
-        }
+    return {
+        int(row["index"])
+        for row in _read_rows(results)
+        if str(row.get("index", "")).isdigit() and row.get("status") in RESULT_STATUSES
+    }
 
 
 def run_sweep(
     sweep: Sweep,
     todo: list[Trial],
-    pool: Executor,
+    pool: Executor | Any,
     results: Path,
     rrd_mode: str = "failed",
     progress: Callable[[dict[str, Any]], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> list[dict[str, Any]]:
     """Run ``todo`` on ``pool``, appending each finished row to ``results`` at once.
+
+    One row per trial: a trial whose worker dies is retried once alone (see :func:`run_tasks`), then is
+    a ``crashed`` row; rows ``results`` already holds for trials of ``todo`` (a resumed sweep's errors and
+    crashes) are superseded by the new ones, and at the end ``results`` is rewritten (atomically) with
+    the last row of each trial only.
 
     An interrupted sweep (KeyboardInterrupt, or ``should_stop`` turning True) loses only the trials in
     flight: pending trials are cancelled and KeyboardInterrupt is raised. With ``rrd_mode`` "failed", every trial
@@ -208,61 +404,127 @@ def run_sweep(
     if rrd_mode != "none":
         rrd_dir.mkdir(parents=True, exist_ok=True)
     rows = []
-    with results.open("a", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=header, extrasaction="ignore")
-        if new_file:
-            writer.writeheader()
-            handle.flush()
-        futures: dict[Future, Trial] = {}
-        for trial in todo:
-            rrd = (
-                None if rrd_mode == "none" else str(rrd_dir / f"{sweep.name}-{trial.index:05d}-{trial.controller}.rrd")
-            )
-            futures[
-                pool.submit(
-                    run_trial,
-                    str(sweep.base),
-                    trial.overrides(sweep),
-                    asdict(trial),
-                    sweep.criterion.final_position_error,
-                    rrd,
-                )
-            ] = trial
-        try:
-            for future in as_completed(futures):
-                trial = futures[future]
-                try:
-                    row = future.result()
-                except Exception as exc:  # the worker itself died
-                    row = {
-                        **{k: getattr(trial, k) for k in ("index", "controller", "level", "replicate", "seed")},
-                        **trial.params,
-                        **trial.perturbation,
-                        "status": "error",
-                        "passed": False,
-                        "error": f"worker failed: {type(exc).__name__}: {exc}",
-                    }
-                if row.get("status") != "interrupted":  # an interrupted trial is not a result
-                    writer.writerow({k: _cell(row.get(k)) for k in header})
-                    handle.flush()
-                if rrd_mode == "failed" and row.get("passed"):
-                    Path(rrd_dir / f"{sweep.name}-{trial.index:05d}-{trial.controller}.rrd").unlink(missing_ok=True)
-                rows.append(row)
-                if progress is not None:
-                    progress(row)
-                if should_stop is not None and should_stop():
-                    raise KeyboardInterrupt
-        except KeyboardInterrupt:
-            for future in futures:
-                future.cancel()
-            raise
+    by_index = {trial.index: trial for trial in todo}
+
+    def rrd_path(trial: Trial) -> Path:
+        return rrd_dir / f"{sweep.name}-{trial.index:05d}-{trial.controller}.rrd"
+
+    tasks = [
+        (
+            trial.index,
+            run_trial,
+            (
+                str(sweep.base),
+                trial.overrides(sweep),
+                asdict(trial),
+                sweep.criterion.final_position_error,
+                None if rrd_mode == "none" else str(rrd_path(trial)),
+            ),
+        )
+        for trial in todo
+    ]
+    try:
+        with results.open("a", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=header, extrasaction="ignore")
+            if new_file:
+                writer.writeheader()
+                handle.flush()
+            outcomes = run_tasks(pool, tasks)
+            try:
+                for index, outcome in outcomes:
+                    trial = by_index[index]
+                    row = outcome if isinstance(outcome, dict) else _lost_row(trial, outcome)
+                    if row.get("status") != "interrupted":  # an interrupted trial is not a result
+                        writer.writerow({k: _cell(row.get(k)) for k in header})
+                        handle.flush()
+                    if rrd_mode == "failed" and row.get("passed"):
+                        rrd_path(trial).unlink(missing_ok=True)
+                    rows.append(row)
+                    if progress is not None:
+                        progress(row)
+                    if should_stop is not None and should_stop():
+                        raise KeyboardInterrupt
+            finally:
+                outcomes.close()  # cancels what has not started
+    finally:
+        compact_results(results)
     return rows
 
 
-def read_results(results: Path) -> list[dict[str, Any]]:
-    """results.csv as rows with numbers parsed."""
+def _lost_row(trial: Trial, outcome: Any) -> dict[str, Any]:
+    """The row of a trial that returned no row: crashed (its worker died) or error (the executor raised)."""
+    crashed = isinstance(outcome, Crash)
+    return {
+        **{k: getattr(trial, k) for k in ("index", "controller", "level", "replicate", "seed")},
+        **trial.params,
+        **trial.perturbation,
+        "status": "crashed" if crashed else "error",
+        "passed": False,
+        "error": outcome.reason if isinstance(outcome, Crash | Failure) else f"worker failed: {outcome!r}",
+    }
+
+
+def compact_results(results: Path) -> None:
+    """Rewrite ``results`` with one row per trial, its last (a rerun supersedes), if it has more.
+
+    The rewrite goes through a temporary file and a rename, so a crash in the middle leaves the old file
+    (which :func:`read_results` and :func:`completed_indices` read the same way).
+    """
+    if not results.exists():
+        return
     with results.open(newline="") as handle:
-        return [{k: _parse(v) for k, v in row.items()} for row in csv.DictReader(handle)]
+        reader = csv.DictReader(handle)
+        header = list(reader.fieldnames or [])
+        every = list(reader)
+    kept = _last_per_trial(every)
+    if len(kept) == len(every):
+        return
+    from nlmpc_mj.outputs.files import write_atomic
+
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=header, extrasaction="ignore", lineterminator="\r\n")
+    writer.writeheader()
+    writer.writerows(kept)
+    write_atomic(results, text.getvalue().encode())
+
+
+def _last_per_trial(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Each trial's last row, where it stands in the file (rows without an index are kept)."""
+    last = {(row.get("index"), row.get("controller")): i for i, row in enumerate(rows)}
+    return [row for i, row in enumerate(rows) if last[(row.get("index"), row.get("controller"))] == i]
+
+
+def _read_rows(results: Path) -> list[dict[str, Any]]:
+    with results.open(newline="") as handle:
+        return _last_per_trial(list(csv.DictReader(handle)))
+
+
+def exit_status(rows: list[dict[str, Any]]) -> int:
+    """The sweep command's exit status: 0 if every trial ran to a result (passed or failed), else
+    :data:`EXIT_INCOMPLETE` (3): some trial crashed its worker or raised, and --resume reruns it."""
+    return 0 if all(r.get("status") in RESULT_STATUSES for r in rows) else EXIT_INCOMPLETE
+
+
+def exit_message(rows: list[dict[str, Any]]) -> str:
+    """One line for stderr on the trials without a result ("" if none), e.g. "1 of 200 trials crashed
+    (trial 17: worker killed by SIGKILL); rerun them with --resume"."""
+    lost = [r for r in rows if r.get("status") not in RESULT_STATUSES]
+    if not lost:
+        return ""
+    parts = []
+    for status, verb in (("crashed", "crashed"), ("error", "raised")):
+        these = [r for r in lost if r.get("status") == status]
+        if these:
+            parts.append(f"{len(these)} {verb} (first: trial {these[0].get('index')}: {these[0].get('error')})")
+    others = [r for r in lost if r.get("status") not in ("crashed", "error")]
+    if others:
+        parts.append(f"{len(others)} with status {others[0].get('status')!r}")
+    return f"{len(lost)} of {len(rows)} trials have no result: {'; '.join(parts)}; rerun them with --resume"
+
+
+def read_results(results: Path) -> list[dict[str, Any]]:
+    """results.csv as rows with numbers parsed, one per trial: its last row (a rerun supersedes)."""
+    return [{k: _parse(v) for k, v in row.items()} for row in _read_rows(results)]
 
 
 def _cell(value: Any) -> Any:
