@@ -1,4 +1,5 @@
-"""Writing a run's outputs: metrics.json, trajectory.csv and figure.png, each written atomically."""
+"""Writing a run's outputs: metrics.json (with its provenance), trajectory.csv and figure.png, each written
+atomically."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from nlmpc_mj.errors import OutputError
+from nlmpc_mj.provenance import provenance
 from nlmpc_mj.result import Result
 
 TRAJECTORY_COLUMNS = ["t", "x", "y", "theta", "u", "w", "x_ref", "y_ref", "theta_ref", "solve_ms", "status"]
@@ -86,10 +88,15 @@ def trajectory_csv(result: Result) -> bytes:
 
 
 def write_outputs(result: Result, out_dir: Path, figure: bool = True) -> list[Path]:
-    """Write metrics.json, trajectory.csv and (optionally) figure.png into ``out_dir``."""
+    """Write metrics.json, trajectory.csv and (optionally) figure.png into ``out_dir``.
+
+    metrics.json is the run's metrics plus a ``provenance`` entry (nlmpc_mj.provenance: the versions, git
+    commit, Python and platform that produced it); ``result.metrics`` itself is left without it.
+    """
     out_dir = Path(out_dir)
     written = []
-    for name, data in (("trajectory.csv", trajectory_csv(result)), ("metrics.json", metrics_json(result.metrics))):
+    metrics = {**result.metrics, "provenance": provenance()}
+    for name, data in (("trajectory.csv", trajectory_csv(result)), ("metrics.json", metrics_json(metrics))):
         write_atomic(out_dir / name, data)
         written.append(out_dir / name)
     if figure:

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from nlmpc_mj.provenance import summary_line
 from nlmpc_mj.robustness.spec import Sweep, linked
 from nlmpc_mj.robustness.stats import (
     CHAOTIC_CV,
@@ -157,7 +158,8 @@ def paired_comparisons(
 
 
 def summary_markdown(sweep: Sweep, rows: list[dict[str, Any]], command: str) -> str:
-    """summary.md: one table row per controller and mismatch level, with 95% intervals."""
+    """summary.md: one table row per controller and mismatch level, with 95% intervals; the paired comparisons;
+    and the provenance (nlmpc_mj.provenance) of the process that writes it."""
     lines = [
         f"# Sweep {sweep.name}",
         "",
@@ -215,6 +217,7 @@ def summary_markdown(sweep: Sweep, rows: list[dict[str, Any]], command: str) -> 
     errors = [r for r in rows if r.get("status") == "error"]
     if errors:
         lines += ["", f"{len(errors)} trials raised; first: `{errors[0].get('error')}`."]
+    lines += ["", "## Provenance", "", f"Written with {summary_line()}."]
     return "\n".join(lines) + "\n"
 
 

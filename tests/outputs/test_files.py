@@ -31,3 +31,23 @@ def test_metrics_json_has_no_nan():
 def test_write_atomic_leaves_no_temporary_files(tmp_path):
     write_atomic(tmp_path / "sub" / "f.txt", b"hello")
     assert [p.name for p in (tmp_path / "sub").iterdir()] == ["f.txt"]
+
+
+def test_metrics_json_states_its_provenance(paper_config, tmp_path):
+    """metrics.json has a provenance entry, the installed versions and the checkout's commit; the in-memory
+    metrics do not."""
+    import importlib.metadata
+    import platform
+
+    from nlmpc_mj.outputs.files import write_outputs
+    from nlmpc_mj.provenance import provenance
+
+    r = run_experiment(paper_config("fig04_astolfi", "duration=0.4"))
+    write_outputs(r, tmp_path, figure=False)
+    written = json.loads((tmp_path / "metrics.json").read_text())
+    assert written["provenance"] == provenance()
+    assert written["provenance"]["nlmpc_mj"] == importlib.metadata.version("nlmpc-mj")
+    assert written["provenance"]["rerun_sdk"] == importlib.metadata.version("rerun-sdk")
+    assert written["provenance"]["python"] == platform.python_version()
+    assert "provenance" not in r.metrics
+    assert {k: v for k, v in written.items() if k != "provenance"} == json.loads(metrics_json(r.metrics))

@@ -201,3 +201,22 @@ def test_the_summary_does_not_depend_on_the_order_of_the_rows(replicated):
     sweep, results = replicated
     rows = sorted(read_results(results), key=lambda r: r["index"])
     assert summary_markdown(sweep, rows, "test") == summary_markdown(sweep, rows[::-1], "test")
+
+
+def test_summary_md_ends_with_its_provenance(replicated):
+    """The last section names the versions, the git commit (where there is one), Python and the platform of
+    the process that wrote it."""
+    import importlib.metadata
+    import platform
+
+    from nlmpc_mj.provenance import provenance
+
+    sweep, results = replicated
+    summary = summary_markdown(sweep, read_results(results), "test")
+    section = summary.split("\n## Provenance\n", 1)[1]
+    assert "\n## " not in section  # the last section
+    for dist in ("nlmpc-mj", "mujoco", "casadi", "numpy", "rerun-sdk"):
+        assert f"{dist} {importlib.metadata.version(dist)}" in section
+    p = provenance()
+    assert (f"git commit `{p['git_commit']}`" if p["git_commit"] else "no git checkout") in section
+    assert f"Python {platform.python_version()}" in section and f"`{platform.platform()}`" in section

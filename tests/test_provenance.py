@@ -1,0 +1,99 @@
+"""Provenance: the versions of nlmpc-mj and its numerical libraries, the git commit of the checkout, Python and
+the platform, as metrics.json, summary.md and the recording state them; computed once per process."""
+
+import importlib.metadata
+import platform
+import shutil
+import subprocess
+import time
+
+import casadi
+import mujoco
+import numpy as np
+import pytest
+import rerun
+
+from nlmpc_mj import provenance as prov
+
+GIT = shutil.which("git")
+
+
+def git(*args: str, cwd) -> str:
+    return subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, check=True).stdout.strip()
+
+
+def test_versions_are_the_installed_ones():
+    p = prov.provenance()
+    assert set(p) == {*prov.DISTRIBUTIONS, "git_commit", "git_dirty", "python", "platform"}
+    assert set(prov.DISTRIBUTIONS) == {"nlmpc_mj", "mujoco", "casadi", "numpy", "rerun_sdk"}
+    for key, dist in prov.DISTRIBUTIONS.items():
+        assert p[key] == importlib.metadata.version(dist), key
+    assert (p["mujoco"], p["casadi"], p["numpy"], p["rerun_sdk"]) == (
+        mujoco.__version__,
+        casadi.__version__,
+        np.__version__,
+        rerun.__version__,
+    )
+    assert p["python"] == platform.python_version() and p["platform"] == platform.platform()
+
+
+@pytest.mark.skipif(GIT is None, reason="no git binary")
+def test_the_commit_is_the_checkouts_head():
+    root = prov.PACKAGE_DIR.parent
+    if subprocess.run(["git", "rev-parse", "--show-toplevel"], cwd=root, capture_output=True).returncode != 0:
+        pytest.skip("the package does not run from a git checkout here")
+    assert prov.provenance()["git_commit"] == git("rev-parse", "HEAD", cwd=root)
+    assert isinstance(prov.provenance()["git_dirty"], bool)
+    commit, dirty = prov._git(prov.PACKAGE_DIR)  # afresh: the cached flag may predate an edit
+    assert commit == git("rev-parse", "HEAD", cwd=root)
+    assert dirty == bool(git("status", "--porcelain", "--untracked-files=no", cwd=root))
+
+
+@pytest.mark.skipif(GIT is None, reason="no git binary")
+def test_commit_and_dirty_flag_of_a_checkout_and_none_outside_one(tmp_path):
+    """A checkout whose top level holds the package: its HEAD, and dirty once a tracked file changes. The
+    package installed in a folder of some other repository (a venv inside a checkout), or in no repository:
+    no commit."""
+    repo = tmp_path / "checkout"
+    (repo / "nlmpc_mj").mkdir(parents=True)
+    (repo / "nlmpc_mj" / "__init__.py").write_text("")
+    git("init", "-q", cwd=repo)
+    git("add", ".", cwd=repo)
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "x", cwd=repo)
+    assert prov._git(repo / "nlmpc_mj") == (git("rev-parse", "HEAD", cwd=repo), False)
+    (repo / "untracked.txt").write_text("x")
+    assert prov._git(repo / "nlmpc_mj")[1] is False  # untracked files do not count
+    (repo / "nlmpc_mj" / "__init__.py").write_text("x = 1\n")
+    assert prov._git(repo / "nlmpc_mj")[1] is True
+    wheel = repo / "venv" / "site-packages" / "nlmpc_mj"
+    wheel.mkdir(parents=True)
+    assert prov._git(wheel) == (None, None)
+    alone = tmp_path / "site-packages" / "nlmpc_mj"
+    alone.mkdir(parents=True)
+    assert prov._git(alone) == (None, None)
+
+
+def test_no_git_binary_gives_no_commit(monkeypatch):
+    monkeypatch.setattr(prov.shutil, "which", lambda name: None)
+    assert prov._git(prov.PACKAGE_DIR) == (None, None)
+
+
+def test_computed_once_per_process_and_a_fresh_copy_each_call():
+    first = prov.provenance()
+    first["numpy"] = "changed"
+    assert prov.provenance()["numpy"] == np.__version__
+    start = time.perf_counter()
+    for _ in range(1000):
+        prov.provenance()
+    assert (time.perf_counter() - start) / 1000 < 1e-4  # no git call after the first: about 1 us
+
+
+def test_version_line_for_the_cli():
+    line = prov.version()
+    p = prov.provenance()
+    assert line.startswith(f"nlmpc-mj {importlib.metadata.version('nlmpc-mj')} (")
+    for dist in ("mujoco", "casadi", "numpy", "rerun-sdk"):
+        assert f"{dist} {importlib.metadata.version(dist)}" in line
+    assert f"Python {platform.python_version()}" in line
+    if p["git_commit"]:
+        assert f"git {str(p['git_commit'])[:7]}" in line
