@@ -123,10 +123,14 @@ def _lit(v):
     ],
 )
 def test_bad_values_name_the_key_and_the_problem(overrides, key, fragment):
+    """Each value comes from a --set: the error names that override (the file is fine)."""
     with pytest.raises(ConfigError) as info:
         load_config("bad.toml", overrides, text=MINIMAL)
-    assert info.value.source == "bad.toml"
+    assert info.value.source == "--set"
     assert info.value.key == key
+    assert info.value.override in overrides
+    assert info.value.override.partition("=")[0] in (key, key.rpartition(".")[0])
+    assert info.value.one_line().startswith(f"--set {info.value.override}: ")
     assert fragment in info.value.problem
     assert "\n" not in info.value.one_line()
 
@@ -226,7 +230,7 @@ def test_the_measured_bad_inputs_keep_their_messages(overrides, key, problem):
     """The cases of docs/config_validation.md not covered above."""
     with pytest.raises(ConfigError) as info:
         load_config("bad.toml", overrides, text=MINIMAL)
-    assert (info.value.source, info.value.key) == ("bad.toml", key)
+    assert (info.value.source, info.value.key) == ("--set", key)
     assert info.value.problem.startswith(problem)
 
 

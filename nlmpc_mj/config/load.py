@@ -7,6 +7,7 @@ what would be valid.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import functools
 import math
 import re
@@ -20,6 +21,7 @@ from typing import Any, Literal, NoReturn, TypeVar
 import numpy as np
 
 from nlmpc_mj import robot
+from nlmpc_mj.config.experiments import list_experiments, resolve_experiment
 from nlmpc_mj.config.expression import ExpressionError, compile_expression
 from nlmpc_mj.config.schema import (
     MPC_TYPES,
@@ -65,19 +67,65 @@ def load_config(path: str | Path, overrides: list[str] | None = None, text: str 
     """Read a TOML experiment, apply ``--set`` overrides, validate, resolve defaults.
 
     Args:
-        path: The TOML file (used as the name in errors when ``text`` is given).
-        overrides: ``KEY=VALUE`` strings, dotted keys and TOML literal values.
+        path: The TOML file, or a shipped experiment's name as ``nlmpc-mj run`` takes it
+            (``paper/fig07_exponential``, or its stem ``fig07_exponential`` where that is unique; see
+            ``nlmpc-mj list``). With ``text``, only the name used in errors.
+        overrides: ``KEY=VALUE`` strings, dotted keys and TOML literal values. An error in a value they
+            set names the override (``--set KEY=VALUE: problem``), not the file.
         text: The file's contents, if already read (e.g. the embedded default).
 
     Returns:
         The validated config with every default resolved.
+
+    Raises:
+        ConfigError: The file or name is not found (with the close experiment names), or a key or value
+            is wrong.
     """
+    if text is None:
+        path = find_experiment(str(path))
     source = str(path)
     raw = read_toml(path, text)
     raw.setdefault("name", Path(source).stem)
     for item in overrides or []:
         apply_override(raw, item)
-    return config_from_dict(raw, source)
+    return config_from_dict(raw, source, overrides)
+
+
+def find_experiment(name_or_path: str) -> Path:
+    """The file of a path or an experiment name (:func:`resolve_experiment`), or ConfigError naming the close
+    experiment names when there is none."""
+    path = resolve_experiment(name_or_path)
+    if path.exists():
+        return path
+    known = list_experiments()
+    wanted = name_or_path.replace("\\", "/").removesuffix(".toml")
+    # A path to a shipped file from elsewhere (the README's experiments/paper/... outside the checkout).
+    tails = [n for n in known if wanted == n or wanted.endswith("/" + n)]
+    if tails:
+        hint = f"; the shipped experiment is loaded by name: {tails[0]!r}"
+    else:
+        close = _close_names(wanted, list(known))
+        hint = f"; close experiment names: {', '.join(close)}" if close else ""
+        hint += " ('nlmpc-mj list' lists them all)"
+    problem = "file not found" if path.suffix == ".toml" else "no such file or experiment name"
+    raise ConfigError(name_or_path, "", problem + hint)
+
+
+def _close_names(wanted: str, names: list[str]) -> list[str]:
+    """Up to 4 experiment names close to ``wanted``: those it begins (fig7 for fig07_...), else difflib's."""
+
+    def norm(name: str) -> str:
+        return re.sub(r"(?<!\d)0+(\d)", r"\1", name.lower())
+
+    target, stem = norm(wanted), norm(Path(wanted).name)
+    starts = [n for n in names if norm(n).startswith(target)]
+    starts += [n for n in names if norm(Path(n).name).startswith(stem)]
+    if starts:
+        return list(dict.fromkeys(starts))[:4]
+    by_stem = {Path(n).name: n for n in names}
+    similar = difflib.get_close_matches(wanted, names, n=4, cutoff=0.6)
+    similar += [by_stem[s] for s in difflib.get_close_matches(Path(wanted).name, list(by_stem), n=4, cutoff=0.6)]
+    return list(dict.fromkeys(similar))[:4]
 
 
 def apply_override(raw: dict[str, Any], item: str) -> None:
@@ -85,7 +133,7 @@ def apply_override(raw: dict[str, Any], item: str) -> None:
     key, sep, literal = item.partition("=")
     key = key.strip()
     if not sep or not key:
-        raise ConfigError("--set", item, "expected KEY=VALUE, e.g. controller.dt=0.1")
+        raise ConfigError("--set", item, "expected KEY=VALUE, e.g. controller.dt=0.1", override=item)
     try:
         value = tomllib.loads(f"v = {literal.strip()}")["v"]
     except tomllib.TOMLDecodeError:
@@ -93,20 +141,88 @@ def apply_override(raw: dict[str, Any], item: str) -> None:
         value = literal.strip()
     node = raw
     parts = key.split(".")
-    for part in parts[:-1]:
+    for i, part in enumerate(parts[:-1]):
         child = node.setdefault(part, {})
         if not isinstance(child, dict):
-            raise ConfigError("--set", key, f"'{part}' is not a table")
+            where = ".".join(parts[: i + 1])
+            raise ConfigError("--set", where, f"'{part}' is not a table, so {key} cannot be set", override=item)
         node = child
     node[parts[-1]] = value
 
 
-def config_from_dict(raw: dict[str, Any], source: str) -> ExperimentConfig:
+class Origin:
+    """Where each value of a config came from: the file, or a ``--set`` override; and the errors that say so.
+
+    Args:
+        source: The file (named in errors about its values).
+        raw: The parsed file with the overrides applied (its keys are the keys given).
+        overrides: The ``KEY=VALUE`` overrides applied to ``raw``.
+    """
+
+    def __init__(self, source: str, raw: Mapping[str, Any], overrides: list[str] | None = None) -> None:
+        self.source = source
+        self.given = set(_dotted_keys(raw))
+        self.overrides: dict[str, str] = {}
+        for item in overrides or []:
+            self.overrides[item.partition("=")[0].strip()] = item  # the last one of a key wins
+
+    def override_for(self, key: str) -> str | None:
+        """The override that set ``key``: the key itself, a table holding it, or a member of it (the last)."""
+        found = None
+        for k, item in self.overrides.items():
+            if k == key or key.startswith(k + ".") or k.startswith(key + "."):
+                found = item
+        return found
+
+    def error(self, key: str, problem: str) -> ConfigError:
+        """The error of ``key``, against the override that set it, else the file."""
+        item = self.override_for(key)
+        if item is not None:
+            return ConfigError("--set", key, problem, override=item)
+        return ConfigError(self.source, key, problem)
+
+    def blame(self, problems: Mapping[str, str]) -> ConfigError:
+        """The error of a problem between several keys, each with the problem said from its side: against the
+        first key an override set, else the first key given (in the file), else the first key."""
+        keys = list(problems)
+        key = next((k for k in keys if self.override_for(k)), None)
+        if key is None:
+            key = next((k for k in keys if k in self.given), keys[0])
+        return self.error(key, problems[key])
+
+
+def _dotted_keys(raw: Mapping[str, Any], prefix: str = "") -> list[str]:
+    out = []
+    for k, v in raw.items():
+        key = f"{prefix}{k}"
+        out.append(key)
+        if isinstance(v, dict):
+            out += _dotted_keys(v, key + ".")
+    return out
+
+
+def config_from_dict(raw: dict[str, Any], source: str, overrides: list[str] | None = None) -> ExperimentConfig:
     """Build, resolve and cross-check an :class:`ExperimentConfig` from a parsed TOML dict.
 
     Defaults that depend on other keys are filled in before the dataclasses are built (they are
     required fields there); the cross-field checks then run on the built config, in this order.
+
+    Args:
+        raw: The parsed file, with any overrides already applied (:func:`apply_override`).
+        source: The file, named in errors about its values.
+        overrides: The overrides applied to ``raw``: errors about the values they set name them instead.
     """
+    origin = Origin(source, raw, overrides)
+    try:
+        return _build_config(raw, origin)
+    except ConfigError as exc:
+        if exc.override is None and exc.source == source:
+            raise origin.error(exc.key, exc.problem) from None
+        raise
+
+
+def _build_config(raw: dict[str, Any], origin: Origin) -> ExperimentConfig:
+    source = origin.source
     raw = dict(raw)
     words: dict[str, str] = {}
     controller_raw = _table(raw.pop("controller", {}), "controller", source)
@@ -114,16 +230,16 @@ def config_from_dict(raw: dict[str, Any], source: str) -> ExperimentConfig:
     plant_raw = _table(raw.pop("plant", {}), "plant", source)
     plant = _build(PlantConfig, plant_raw, "plant", source, **_default_timestep(plant_raw))
     controller.update(_controller_defaults(controller, plant, "qp_solver" in controller_raw))
-    reference = _build_reference(_table(raw.pop("reference", {}), "reference", source), source)
+    reference = _build_reference(_table(raw.pop("reference", {}), "reference", source), origin)
     cfg = _build(
         ExperimentConfig, raw, "", source, controller=ControllerConfig(**controller), plant=plant, reference=reference
     )
     for check in CHECKS:
-        check(cfg, source)
-    _check_lateral_accel_needs_mpc(cfg, words, source)
-    cfg = _resolve_robot_limits(cfg, words, source)
+        check(cfg, origin)
+    _check_lateral_accel_needs_mpc(cfg, words, origin)
+    cfg = _resolve_robot_limits(cfg, words, origin)
     for check in LATE_CHECKS:
-        check(cfg, source)
+        check(cfg, origin)
     return cfg
 
 
@@ -152,11 +268,25 @@ def _default(cls: type, name: str) -> Any:
     return _fields(cls)[0][name].default
 
 
-def _build_reference(raw: dict[str, Any], source: str) -> ReferenceConfig:
+def _build_reference(raw: dict[str, Any], origin: Origin) -> ReferenceConfig:
+    source = origin.source
     ref_type = raw.get("type", "setpoint")
     if not isinstance(ref_type, str) or ref_type not in REFERENCE_TYPES:
         raise ConfigError(source, "reference.type", f"unknown type {ref_type!r}; valid: {', '.join(REFERENCE_TYPES)}")
-    reference: ReferenceConfig = _build(REFERENCE_TYPES[ref_type], raw, "reference", source)
+    cls = REFERENCE_TYPES[ref_type]
+    unknown = sorted(set(raw) - set(_fields(cls)[0]))
+    item = origin.override_for("reference.type")
+    if unknown and item is not None and origin.override_for(f"reference.{unknown[0]}") is None:
+        # The file's keys of another type of reference: the override of the type is what made them wrong.
+        raise ConfigError(
+            "--set",
+            "reference.type",
+            f"the file's reference.{unknown[0]} is not a key of a {ref_type} reference (valid keys: "
+            f"{', '.join(sorted(_fields(cls)[0]))}); set the whole table, e.g. "
+            f"--set 'reference={{type=\"{ref_type}\"}}'",
+            override=item,
+        )
+    reference: ReferenceConfig = _build(cls, raw, "reference", source)
     return reference
 
 
@@ -329,78 +459,121 @@ def _matrix(value: Any, n: int, psd: bool, fail: Fail) -> tuple[tuple[float, ...
     return tuple(tuple(float(v) for v in r) for r in rows)
 
 
-# Cross-field checks: each raises ConfigError naming the key to change, in the order of CHECKS, then the
-# robot limits resolve, then LATE_CHECKS (the first problem found is the one reported).
+# Cross-field checks: each raises the ConfigError of the key to change, in the order of CHECKS, then the
+# robot limits resolve, then LATE_CHECKS (the first problem found is the one reported). A problem between
+# keys is said from each key's side, and reported against the key the user set (Origin.blame): a --set
+# override first, then a key the file gives, then the first key (a default).
 
 
-def _check_control_horizon(cfg: ExperimentConfig, source: str) -> None:
+def _check_control_horizon(cfg: ExperimentConfig, origin: Origin) -> None:
     ctrl = cfg.controller
-    if ctrl.control_horizon > ctrl.prediction_horizon:
-        raise ConfigError(
-            source,
-            "controller.control_horizon",
-            f"must be <= prediction_horizon ({ctrl.prediction_horizon}), got {ctrl.control_horizon}",
+    m, p = ctrl.control_horizon, ctrl.prediction_horizon
+    if m > p:
+        raise origin.blame(
+            {
+                "controller.control_horizon": f"must be <= prediction_horizon ({p}), got {m}",
+                "controller.prediction_horizon": f"must be >= control_horizon ({m}), got {p}",
+            }
         )
 
 
-def _check_sample_time(cfg: ExperimentConfig, source: str) -> None:
+def _check_sample_time(cfg: ExperimentConfig, origin: Origin) -> None:
     """controller.dt is a whole number of plant steps."""
     dt, step = cfg.controller.dt, cfg.plant.timestep
     ratio = dt / step
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
-        raise ConfigError(source, "controller.dt", f"must be a whole multiple of plant.timestep ({step}), got {dt}")
+        problems = {
+            "controller.dt": f"must be a whole multiple of plant.timestep ({step}), got {dt}",
+            "plant.timestep": f"must divide controller.dt ({dt}) a whole number of times, got {step}",
+        }
+        if "plant.timestep" not in origin.given:  # the default of plant.type
+            problems["plant.type"] = (
+                f"{cfg.plant.type!r} steps at {step} s by default, which does not divide controller.dt ({dt}); "
+                "set plant.timestep or controller.dt"
+            )
+        raise origin.blame(problems)
 
 
-def _check_position_box(cfg: ExperimentConfig, source: str) -> None:
+def _check_position_box(cfg: ExperimentConfig, origin: Origin) -> None:
     box = cfg.controller.position_box
     if box is not None and not (box[0] < box[1] and box[2] < box[3]):
-        raise ConfigError(source, "controller.position_box", "expected [x_min, x_max, y_min, y_max], min < max")
+        raise origin.error("controller.position_box", "expected [x_min, x_max, y_min, y_max], min < max")
 
 
-def _check_bounds_contain_zero(cfg: ExperimentConfig, source: str) -> None:
+def _check_bounds_contain_zero(cfg: ExperimentConfig, origin: Origin) -> None:
     """An MPC must always be allowed to stop."""
     ctrl = cfg.controller
     for key, bounds in (("controller.u_bounds", ctrl.u_bounds), ("controller.w_bounds", ctrl.w_bounds)):
         if ctrl.is_mpc and not bounds[0] <= 0.0 <= bounds[1]:
-            raise ConfigError(source, key, f"must contain 0 (stopping is always allowed), got {list(bounds)}")
+            raise origin.blame(
+                {
+                    key: f"must contain 0 (stopping is always allowed), got {list(bounds)}",
+                    "controller.type": f"{ctrl.type} needs {key} to contain 0 (stopping is always allowed), "
+                    f"got {list(bounds)}",
+                }
+            )
 
 
-def _check_feedback_law_reference(cfg: ExperimentConfig, source: str) -> None:
+def _check_feedback_law_reference(cfg: ExperimentConfig, origin: Origin) -> None:
     """The feedback laws stabilise a setpoint; only the MPCs track."""
     ctrl = cfg.controller
     if not ctrl.is_mpc and cfg.reference.type != "setpoint":
-        raise ConfigError(
-            source, "controller.type", f"{ctrl.type} stabilises a setpoint only; use reference.type = 'setpoint'"
+        raise origin.blame(
+            {
+                "controller.type": f"{ctrl.type} stabilises a setpoint only; use reference.type = 'setpoint'",
+                "reference.type": f"controller.type {ctrl.type!r} stabilises a setpoint only, not a "
+                f"{cfg.reference.type}; use 'setpoint', or an MPC (nlmpc or linearised) to track",
+            }
         )
 
 
-def _check_duration(cfg: ExperimentConfig, source: str) -> None:
+def _check_duration(cfg: ExperimentConfig, origin: Origin) -> None:
     """The run is a whole number of samples, at least one."""
-    dt = cfg.controller.dt
-    if cfg.duration < dt:
-        raise ConfigError(source, "duration", f"must be at least one sample ({dt} s)")
-    samples = cfg.duration / dt
+    dt, duration = cfg.controller.dt, cfg.duration
+    if duration < dt:
+        raise origin.blame(
+            {
+                "duration": f"must be at least one sample ({dt} s), got {duration}",
+                "controller.dt": f"must be <= duration ({duration} s), got {dt}",
+            }
+        )
+    samples = duration / dt
     if abs(samples - round(samples)) > 1e-9 * samples:
-        raise ConfigError(source, "duration", f"must be a whole number of samples of {dt} s, got {cfg.duration}")
-
-
-def _check_plant_steps(cfg: ExperimentConfig, source: str) -> None:
-    step = cfg.plant.timestep
-    if cfg.duration / step > MAX_PLANT_STEPS:
-        raise ConfigError(
-            source, "plant.timestep", f"duration / timestep must be <= {MAX_PLANT_STEPS:.0e} steps, got {step}"
+        raise origin.blame(
+            {
+                "duration": f"must be a whole number of samples of {dt} s, got {duration}",
+                "controller.dt": f"must divide duration ({duration} s) into whole samples, got {dt}",
+            }
         )
 
 
-def _check_lateral_accel_needs_mpc(cfg: ExperimentConfig, words: Mapping[str, str], source: str) -> None:
+def _check_plant_steps(cfg: ExperimentConfig, origin: Origin) -> None:
+    step, duration = cfg.plant.timestep, cfg.duration
+    if duration / step > MAX_PLANT_STEPS:
+        limit = f"{MAX_PLANT_STEPS:.0e} plant steps"
+        raise origin.blame(
+            {
+                "duration": f"must be <= {MAX_PLANT_STEPS * step:g} s ({limit} of plant.timestep {step} s), "
+                f"got {duration}",
+                "plant.timestep": f"must be >= {duration / MAX_PLANT_STEPS:g} s (duration / timestep <= {limit} "
+                f"for duration {duration} s), got {step}",
+            }
+        )
+
+
+def _check_lateral_accel_needs_mpc(cfg: ExperimentConfig, words: Mapping[str, str], origin: Origin) -> None:
     ctrl = cfg.controller
     if (ctrl.lateral_accel_max is not None or "lateral_accel_max" in words) and not ctrl.is_mpc:
-        raise ConfigError(
-            source, "controller.lateral_accel_max", f"needs an MPC (nlmpc or linearised), not {ctrl.type}"
+        raise origin.blame(
+            {
+                "controller.lateral_accel_max": f"needs an MPC (nlmpc or linearised), not {ctrl.type}",
+                "controller.type": f"{ctrl.type} cannot impose controller.lateral_accel_max (an MPC's bound); "
+                "use nlmpc or linearised, or remove lateral_accel_max",
+            }
         )
 
 
-def _resolve_robot_limits(cfg: ExperimentConfig, words: Mapping[str, str], source: str) -> ExperimentConfig:
+def _resolve_robot_limits(cfg: ExperimentConfig, words: Mapping[str, str], origin: Origin) -> ExperimentConfig:
     """du_max and lateral_accel_max given as "robot": the nominal robot's limits as numbers (at dt).
 
     They are the robot's, not the plant's: the same numbers on the kinematic and the MuJoCo plant, and
@@ -413,17 +586,19 @@ def _resolve_robot_limits(cfg: ExperimentConfig, words: Mapping[str, str], sourc
         limits = robot.limits()
     except robot.RobotLimitsError as exc:
         key = f"controller.{next(iter(words))}"
-        raise ConfigError(source, key, f"'robot' is not available: {exc}; give numbers") from None
+        raise origin.error(key, f"'robot' is not available: {exc}; give numbers") from None
     values: dict[str, Any] = {}
     if "du_max" in words:
         du_max = limits.du_max(ctrl.dt)
         if min(du_max) <= 0:
-            raise ConfigError(
-                source,
-                "controller.du_max",
-                f"'robot' allows no input change in a sample of {ctrl.dt} s (the wheels' velocity loop needs "
-                f"{limits.settling_time:.3g} s to settle); use a "
-                "longer dt or numbers",
+            settle = f"the wheels' velocity loop needs {limits.settling_time:.3g} s to settle"
+            raise origin.blame(
+                {
+                    "controller.du_max": f"'robot' allows no input change in a sample of {ctrl.dt} s ({settle}); "
+                    "use a longer dt or numbers",
+                    "controller.dt": f"must be longer for du_max = 'robot': it allows no input change in a sample "
+                    f"of {ctrl.dt} s ({settle}); got {ctrl.dt}",
+                }
             )
         values["du_max"] = du_max
     if "lateral_accel_max" in words:
@@ -431,55 +606,76 @@ def _resolve_robot_limits(cfg: ExperimentConfig, words: Mapping[str, str], sourc
     return dataclasses.replace(cfg, controller=dataclasses.replace(ctrl, **values))
 
 
-def _check_weight_growth(cfg: ExperimentConfig, source: str) -> None:
+def _check_weight_growth(cfg: ExperimentConfig, origin: Origin) -> None:
     ctrl = cfg.controller
-    if (ctrl.prediction_horizon - 1) * math.log10(ctrl.weight_growth) > 300:
-        raise ConfigError(source, "controller.weight_growth", "weight_growth^(p-1) overflows; use a smaller value")
+    growth = math.log10(ctrl.weight_growth)
+    if (ctrl.prediction_horizon - 1) * growth > 300:
+        longest = int(300 / growth) + 1
+        raise origin.blame(
+            {
+                "controller.weight_growth": "weight_growth^(p-1) overflows; use a smaller value",
+                "controller.prediction_horizon": f"weight_growth^(p-1) overflows at weight_growth "
+                f"{ctrl.weight_growth}; must be <= {longest}, got {ctrl.prediction_horizon}",
+            }
+        )
 
 
-def _check_mismatch(cfg: ExperimentConfig, source: str) -> None:
+def _check_mismatch(cfg: ExperimentConfig, origin: Origin) -> None:
     """Mismatch keys that need the physical plant, and delays that fit the sample time."""
     mis, dt = cfg.plant.mismatch, cfg.controller.dt
     if cfg.plant.type != "mujoco":
         nominal = MismatchConfig()
         for f in dataclasses.fields(mis):
-            if f.metadata.get("mujoco") and getattr(mis, f.name) != getattr(nominal, f.name):
-                raise ConfigError(source, f"plant.mismatch.{f.name}", "needs plant.type = 'mujoco'")
-        if mis.push is not None:
-            raise ConfigError(source, "plant.mismatch.push", "needs plant.type = 'mujoco'")
-    if isinstance(mis.computation_delay, float) and mis.computation_delay > dt:
-        raise ConfigError(
-            source,
-            "plant.mismatch.computation_delay",
-            f"must be <= controller.dt ({dt} s), got {mis.computation_delay}",
+            if (f.metadata.get("mujoco") and getattr(mis, f.name) != getattr(nominal, f.name)) or (
+                f.name == "push" and mis.push is not None
+            ):
+                key = f"plant.mismatch.{f.name}"
+                raise origin.blame(
+                    {
+                        key: "needs plant.type = 'mujoco'",
+                        "plant.type": f"{cfg.plant.type!r} cannot apply {key}; use 'mujoco', or leave {key} nominal",
+                    }
+                )
+    delay = mis.computation_delay
+    if isinstance(delay, float) and delay > dt:
+        raise origin.blame(
+            {
+                "plant.mismatch.computation_delay": f"must be <= controller.dt ({dt} s), got {delay}",
+                "controller.dt": f"must be >= plant.mismatch.computation_delay ({delay} s), got {dt}",
+            }
         )
     for key in ("measurement_delay", "actuation_delay"):
         if getattr(mis, key) > 1.0:
-            raise ConfigError(source, f"plant.mismatch.{key}", f"must be <= 1 s, got {getattr(mis, key)}")
+            raise origin.error(f"plant.mismatch.{key}", f"must be <= 1 s, got {getattr(mis, key)}")
 
 
-def _check_name(cfg: ExperimentConfig, source: str) -> None:
+def _check_name(cfg: ExperimentConfig, origin: Origin) -> None:
     """The name becomes a directory name: no path separators, no leading dot."""
     if not _NAME.fullmatch(cfg.name):
-        raise ConfigError(
-            source, "name", f"must be letters, digits, '_', '-' or '.', not starting with '.', got {cfg.name!r}"
-        )
+        raise origin.error("name", f"must be letters, digits, '_', '-' or '.', not starting with '.', got {cfg.name!r}")
 
 
-def _check_reference(cfg: ExperimentConfig, source: str) -> None:
+def _check_reference(cfg: ExperimentConfig, origin: Origin) -> None:
     """Velocity-reference expressions must be finite over the run and the horizon after it."""
     ref = cfg.reference
     if ref.type != "velocity":
         return
-    t = np.linspace(0.0, cfg.duration + cfg.controller.prediction_horizon * cfg.controller.dt, 2001)
+    horizon = cfg.controller.prediction_horizon * cfg.controller.dt
+    t = np.linspace(0.0, cfg.duration + horizon, 2001)
     for key in ("u_r", "w_r"):
         values = compile_expression(getattr(ref, key))(t)
         if not np.all(np.isfinite(values)):
-            bad = t[~np.isfinite(values)][0]
-            raise ConfigError(source, f"reference.{key}", f"is not finite at t = {bad:g} s")
+            bad = float(t[~np.isfinite(values)][0])
+            problems = {f"reference.{key}": f"is not finite at t = {bad:g} s"}
+            if bad > 0:
+                problems["duration"] = (
+                    f"runs reference.{key} to t = {bad:g} s (with the horizon of {horizon:g} s after it), where it "
+                    "is not finite"
+                )
+            raise origin.blame(problems)
 
 
-CHECKS: tuple[Callable[[ExperimentConfig, str], None], ...] = (
+CHECKS: tuple[Callable[[ExperimentConfig, Origin], None], ...] = (
     _check_control_horizon,
     _check_sample_time,
     _check_position_box,
@@ -489,7 +685,7 @@ CHECKS: tuple[Callable[[ExperimentConfig, str], None], ...] = (
     _check_plant_steps,
 )
 """Cross-field checks before the robot limits resolve (with lateral_accel_max's, which needs the words)."""
-LATE_CHECKS: tuple[Callable[[ExperimentConfig, str], None], ...] = (
+LATE_CHECKS: tuple[Callable[[ExperimentConfig, Origin], None], ...] = (
     _check_weight_growth,
     _check_mismatch,
     _check_name,
