@@ -12,7 +12,7 @@ from nlmpc_mj.config.load import config_to_dict
 from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.controllers import Controller, make_controller
 from nlmpc_mj.loggers import Logger, NullLogger
-from nlmpc_mj.metrics import compute_metrics
+from nlmpc_mj.metrics import compute_metrics, run_warnings
 from nlmpc_mj.plants import Plant, make_plant
 from nlmpc_mj.references import Reference, make_reference
 from nlmpc_mj.result import ControlTrace, Metrics, Result
@@ -123,13 +123,15 @@ def simulate(
         all_times = np.concatenate(times)
         all_poses = np.concatenate(poses)
         refs = reference.state(all_times)
+        plant_metrics = plant.metrics()
         metrics: Metrics = {
             **compute_metrics(cfg, control, all_times, all_poses, refs, wall),
-            **plant.metrics(),
+            **plant_metrics,
             "computation_overruns": overruns,
             "time_split": split,
             "status": status,
             "failure_reason": reason,
+            "warnings": run_warnings(control, plant_metrics),
             "config": config_to_dict(cfg),
         }
         logger.end(metrics)

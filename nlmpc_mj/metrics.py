@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 
 from nlmpc_mj.config.schema import ExperimentConfig
-from nlmpc_mj.result import ControlTrace, RunMetrics
+from nlmpc_mj.plants.base import PlantMetrics
+from nlmpc_mj.result import ControlTrace, RunMetrics, Warnings
 
 SETTLE_POSITION = 0.01
 """Position error in [m] below which a run counts as settled."""
@@ -93,3 +96,39 @@ def compute_metrics(
         "wall_time": wall_time,
         "real_time_factor": simulated / wall_time if wall_time > 0 else None,
     }
+
+
+RETRY = "qrqp retry"
+"""The prefix of the status of a solve that daqp failed and the qrqp retry finished."""
+
+
+def solver_warnings(control: ControlTrace) -> dict[str, int]:
+    """Solves that failed or needed the qrqp retry, by the solver's return status."""
+    counts = Counter(
+        r.status for r in control.records if r is not None and (not r.success or r.status.startswith(RETRY))
+    )
+    return dict(counts.most_common())
+
+
+def run_warnings(control: ControlTrace, plant: PlantMetrics) -> Warnings:
+    """metrics.json's ``warnings``: the solver's (:func:`solver_warnings`) and the plant's, counted."""
+    physics = Counter({**plant.get("physics_warnings", {}), **plant.get("physics_messages", {})})
+    return {"solver": solver_warnings(control), "physics": dict(physics.most_common())}
+
+
+def warnings_line(warnings: Warnings, shown: int = 5) -> str | None:
+    """The one stderr line of a run's warnings, e.g. ``warning: 2 solver warnings (Infeasible_Problem_Detected:
+    2), 50 MuJoCo warnings (Linesearch objective is not convex: 50); counts in metrics.json``; None without any.
+    """
+    parts = []
+    for counts, label in ((warnings["solver"], "solver"), (warnings["physics"], "MuJoCo")):
+        total = sum(counts.values())
+        if not total:
+            continue
+        ranked = sorted(counts.items(), key=lambda kv: -kv[1])
+        listed = ", ".join(f"{k}: {n}" for k, n in ranked[:shown])
+        more = f", and {len(ranked) - shown} more kinds" if len(ranked) > shown else ""
+        parts.append(f"{total} {label} warning{'s' if total != 1 else ''} ({listed}{more})")
+    if not parts:
+        return None
+    return f"warning: {', '.join(parts)}; counts in metrics.json (warnings)"

@@ -56,6 +56,20 @@ class RunMetrics(TypedDict):
     real_time_factor: float | None
 
 
+class Warnings(TypedDict):
+    """The run's solver and physics warnings, by kind, with their counts (none of them is printed one by one).
+
+    Attributes:
+        solver: Solves that failed (the run went on with the last plan) or needed the qrqp retry, by the
+            solver's return status ("Infeasible_Problem_Detected", "qrqp retry: Solve_Succeeded", ...).
+        physics: MuJoCo's warnings: those of mjData.warning by name ("mjWARN_BADQACC", ...), and its other
+            messages by text ("Linesearch objective is not convex", ...); empty for the kinematic plant.
+    """
+
+    solver: dict[str, int]
+    physics: dict[str, int]
+
+
 class Metrics(RunMetrics, PlantMetrics):
     """metrics.json: the run's metrics (:class:`RunMetrics`), the plant's own (:class:`PlantMetrics`, those the
     plant measures) and the closed loop's.
@@ -66,6 +80,7 @@ class Metrics(RunMetrics, PlantMetrics):
             part of "physics" inside the simulator's stepping) for a plant that measures it.
         status: "completed", "failed" (the plant failed), "interrupted" or "error".
         failure_reason: Why the run ended early, else None.
+        warnings: Solver and physics warnings counted over the run (:class:`Warnings`).
         config: The resolved config as plain data.
     """
 
@@ -73,6 +88,7 @@ class Metrics(RunMetrics, PlantMetrics):
     time_split: dict[str, float]
     status: str
     failure_reason: str | None
+    warnings: Warnings
     config: dict[str, Any]
 
 

@@ -73,3 +73,34 @@ def test_a_failed_buffered_evaluation_raises_like_a_plain_call_and_the_next_one_
     np.testing.assert_array_equal(call(z), controller._sample(z).full().ravel())
     _, record = controller.compute(0.0, np.array([np.inf, 0.5, 1.0]))
     assert not record.success and "error: Error in Function::call for 'nlmpc_sample'" in record.status
+
+
+@pytest.mark.parametrize("overrides", [[], ['controller.solver="ipopt"'], ["controller.qp_retry=false"]])
+def test_solver_warnings_are_counted_by_status_and_nothing_is_printed(paper_config, capfd, overrides):
+    """Fig. 9 with a 3-sample horizon cannot meet its terminal constraint: every solve fails. The failed solves
+    (and those the qrqp retry finished) are counted by status in metrics.json, and no solver prints a line."""
+    cfg = paper_config(
+        "fig09_exponential_terminal_constraint",
+        "controller.prediction_horizon=3",
+        "controller.control_horizon=3",
+        "duration=2.0",
+        *overrides,
+    )
+    capfd.readouterr()
+    result = run_experiment(cfg)
+    out, err = capfd.readouterr()
+    assert out == "" and [line for line in err.splitlines() if not line.startswith("note: compiling")] == []
+    records = [r for r in result.control.records if r is not None]
+    independent: dict[str, int] = {}
+    for r in records:
+        if not r.success or r.status.startswith("qrqp retry"):
+            independent[r.status] = independent.get(r.status, 0) + 1
+    solver = result.metrics["warnings"]["solver"]
+    assert solver == independent and sum(solver.values()) >= result.metrics["solver_failures"] > 0
+    assert result.metrics["warnings"]["physics"] == {}  # the kinematic plant
+
+
+def test_a_clean_mujoco_run_has_no_warnings(capfd):
+    result = run_experiment(load_config("mujoco/fig07_exponential", ["duration=1.0"]))
+    assert result.metrics["warnings"] == {"solver": {}, "physics": {}}
+    assert capfd.readouterr().err == ""

@@ -34,3 +34,18 @@ def test_integrated_position_error_ignores_an_extra_turn_of_the_heading():
     assert integrated_position_error(t, poses, refs) == 0.0
     poses[:, 0] += 0.1
     assert integrated_position_error(t, poses, refs) == pytest.approx(0.01)
+
+
+def test_the_warnings_line_is_one_line_with_the_commonest_kinds():
+    from nlmpc_mj.metrics import warnings_line
+
+    assert warnings_line({"solver": {}, "physics": {}}) is None
+    line = warnings_line(
+        {"solver": {"Infeasible_Problem_Detected": 2}, "physics": {"Linesearch objective is not convex": 50, "a": 1}}
+    )
+    assert line == (
+        "warning: 2 solver warnings (Infeasible_Problem_Detected: 2), 51 MuJoCo warnings (Linesearch objective is "
+        "not convex: 50, a: 1); counts in metrics.json (warnings)"
+    )
+    many = warnings_line({"solver": {f"s{i}": 10 - i for i in range(8)}, "physics": {}}, shown=2)
+    assert many == "warning: 52 solver warnings (s0: 10, s1: 9, and 6 more kinds); counts in metrics.json (warnings)"

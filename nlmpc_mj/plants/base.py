@@ -25,7 +25,10 @@ class PlantMetrics(TypedDict, total=False):
         max_roll: Largest |roll| of the chassis [rad].
         max_pitch: Largest |pitch| of the chassis [rad].
         tipped: The run ended because the robot tipped over.
-        physics_warnings: The simulator's warnings that occurred, by name, with their counts.
+        physics_warnings: The simulator's warnings that occurred, by name, with their counts (MuJoCo's
+            mjData.warning counters: every occurrence, though MuJoCo reports only the first of each).
+        physics_messages: The simulator's other warning messages, by message, with their counts (MuJoCo's
+            "Linesearch objective is not convex", which it reports at every occurrence and does not count).
         command_tracking_rms: RMS of achieved minus commanded [u, w] over the steps [m/s, rad/s].
     """
 
@@ -34,6 +37,7 @@ class PlantMetrics(TypedDict, total=False):
     max_pitch: float
     tipped: bool
     physics_warnings: dict[str, int]
+    physics_messages: dict[str, int]
     command_tracking_rms: list[float]
 
 

@@ -17,6 +17,7 @@ from nlmpc_mj import robot
 from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.plants.base import PlantMetrics, decimate
 from nlmpc_mj.plants.model import build_model, wheel_radii
+from nlmpc_mj.plants.mujoco_log import Capture, install
 from nlmpc_mj.plants.sensor import Sensor
 
 TIP_LIMIT = 0.5
@@ -125,15 +126,19 @@ class MujocoPlant:
 
     def __init__(self, cfg: ExperimentConfig) -> None:
         mis = cfg.plant.mismatch
+        install()  # MuJoCo's warnings are counted per plant (metrics.json), not printed or logged to a file
+        self._messages = Capture()
+        """MuJoCo's warning messages of this plant that mjData.warning does not count, by message."""
         self.timestep = float(cfg.plant.timestep)
-        self.model = build_model(mis, self.timestep)
-        self.data = mujoco.MjData(self.model)
-        mujoco.mj_resetDataKeyframe(self.model, self.data, self.model.key("home").id)
-        x, y, th = cfg.initial_state
-        self.radii = np.array(wheel_radii(mis))
-        self.data.qpos[:3] = [x, y, self.radii.mean()]
-        self.data.qpos[3:7] = [np.cos(th / 2), 0.0, 0.0, np.sin(th / 2)]
-        mujoco.mj_forward(self.model, self.data)
+        with self._messages:
+            self.model = build_model(mis, self.timestep)
+            self.data = mujoco.MjData(self.model)
+            mujoco.mj_resetDataKeyframe(self.model, self.data, self.model.key("home").id)
+            x, y, th = cfg.initial_state
+            self.radii = np.array(wheel_radii(mis))
+            self.data.qpos[:3] = [x, y, self.radii.mean()]
+            self.data.qpos[3:7] = [np.cos(th / 2), 0.0, 0.0, np.sin(th / 2)]
+            mujoco.mj_forward(self.model, self.data)
         self.failure: str | None = None
         self._rest_height = float(self.radii.max())
         self._chassis = self.model.body("chassis").id
@@ -170,16 +175,17 @@ class MujocoPlant:
         m, d = self.model, self.data
         before = self._warnings[_FATAL_INDEX]  # a copy (fancy indexing)
         start = time.perf_counter()
-        if self._push is None and steps >= ROLLOUT_MIN_STEPS:
-            state = self._roll(steps)
-        else:
-            state = np.empty((steps, m.nq + m.nv))
-            for i in range(steps):
-                if self._push is not None:
-                    self._apply_push()
-                mujoco.mj_step(m, d)
-                state[i, : m.nq] = d.qpos
-                state[i, m.nq :] = d.qvel
+        with self._messages:
+            if self._push is None and steps >= ROLLOUT_MIN_STEPS:
+                state = self._roll(steps)
+            else:
+                state = np.empty((steps, m.nq + m.nv))
+                for i in range(steps):
+                    if self._push is not None:
+                        self._apply_push()
+                    mujoco.mj_step(m, d)
+                    state[i, : m.nq] = d.qpos
+                    state[i, m.nq :] = d.qvel
         self.step_time += time.perf_counter() - start
         qpos, qvel = state[:, : m.nq], state[:, m.nq :]
         n = steps
@@ -368,5 +374,6 @@ class MujocoPlant:
                 for i in range(len(self.data.warning))
                 if self.data.warning[i].number
             },
+            "physics_messages": dict(self._messages.counts),
             "command_tracking_rms": np.sqrt(self._track_sq / steps).tolist(),
         }

@@ -1,0 +1,83 @@
+"""MuJoCo's warnings: counted into metrics.json, one summary line on stderr, no MUJOCO_LOG.TXT; the counts are
+those MuJoCo itself prints when its default handler is left in place."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from nlmpc_mj.plants import mujoco_log
+
+PUSH = "plant.mismatch.push={time=1.0, force=[1e6, 0.0], duration=0.1}"
+"""An absurd push: a million newtons on a 1 kg robot, which blows the simulation up."""
+OVERRIDES = ["duration=2.0", PUSH]
+LINESEARCH = "Linesearch objective is not convex"
+
+
+def test_the_warnings_mujoco_counts_itself_are_left_to_its_counters():
+    for text in (
+        "QACC at DOF 0. The simulation is unstable. Time = 1.0220.",
+        "CTRL at ACTUATOR 12. The simulation is unstable.",
+    ):
+        assert mujoco_log.message_key(f"Nan, Inf or huge value in {text}") is None
+    assert (
+        mujoco_log.message_key(
+            "Inertia matrix is too close to singular, or the effective-metric solve failed to converge, "
+            "at DOF 7. Check model. Time = 1.0280."
+        )
+        is None
+    )
+    assert mujoco_log.message_key(f"{LINESEARCH}") == LINESEARCH
+    assert mujoco_log.message_key("Some warning. Time = 3.5000.") == "Some warning."
+
+
+def test_a_capture_counts_the_messages_of_its_thread_and_nothing_else_is_lost(capsys):
+    capture = mujoco_log.Capture()
+    with capture:
+        for _ in range(3):
+            mujoco_log._on_warning(LINESEARCH)
+        for i in range(mujoco_log.MAX_KINDS + 5):
+            mujoco_log._on_warning(f"kind {i}")
+    mujoco_log._on_warning("outside")  # MuJoCo used outside a plant: printed as MuJoCo would
+    assert capture.counts[LINESEARCH] == 3
+    assert len(capture.counts) == mujoco_log.MAX_KINDS + 1 and capture.counts[mujoco_log.OTHER] == 6
+    assert capsys.readouterr().err == "MuJoCo warning: outside\n"
+
+
+@pytest.mark.slow
+def test_an_absurd_push_gives_one_warning_line_counts_in_metrics_and_no_log_file(tmp_path):
+    captured, default = tmp_path / "captured", tmp_path / "default"
+    captured.mkdir()
+    default.mkdir()
+    args = ["run", "--no-rrd", "--no-figure", "--out", "out"] + [a for o in OVERRIDES for a in ("--set", o)]
+    proc = subprocess.run(
+        [sys.executable, "-m", "nlmpc_mj.cli", *args], cwd=captured, capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 1, proc.stderr  # the run failed: the robot was thrown off the floor
+    lines = proc.stderr.splitlines()
+    warned = [line for line in lines if "warning" in line.lower()]
+    assert len(warned) == 1 and warned[0].startswith("warning: ") and "MuJoCo warnings" in warned[0], proc.stderr
+    assert warned[0].endswith("; counts in metrics.json (warnings)")
+    assert sorted(p.name for p in captured.iterdir()) == ["out"]  # no MUJOCO_LOG.TXT
+    metrics = json.loads((captured / "out" / "metrics.json").read_text())
+    physics = metrics["warnings"]["physics"]
+    assert physics[LINESEARCH] > 0 and metrics["physics_messages"] == {LINESEARCH: physics[LINESEARCH]}
+    assert {k: v for k, v in physics.items() if k.startswith("mjWARN_")} == metrics["physics_warnings"]
+    assert f"{sum(physics.values())} MuJoCo warnings" in warned[0]
+
+    # The same run with MuJoCo's own handler left in place: what it prints, and its log file.
+    script = (
+        "from nlmpc_mj import load_config, run_experiment\n"
+        "from nlmpc_mj.plants import mujoco_log\n"
+        "mujoco_log.install = lambda: None\n"
+        f"run_experiment(load_config('mujoco/fig07_exponential', {OVERRIDES!r}))\n"
+    )
+    own = subprocess.run([sys.executable, "-c", script], cwd=default, capture_output=True, text=True, timeout=300)
+    assert own.returncode == 0, own.stderr
+    printed = [line for line in (own.stdout + own.stderr).splitlines() if line.startswith("WARNING: ")]
+    assert sum(line == f"WARNING: {LINESEARCH}" for line in printed) == physics[LINESEARCH]
+    # mjData.warning kinds: MuJoCo prints the first of each, the counters (physics_warnings) hold them all.
+    kinds = {line.split(" value in ")[1].split()[0] for line in printed if "huge value in" in line}
+    assert {f"mjWARN_BAD{k}" for k in kinds} == {k for k in physics if k.startswith("mjWARN_BAD")}
+    assert (default / "MUJOCO_LOG.TXT").exists()  # what the capture keeps out of the working folder
