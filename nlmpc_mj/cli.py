@@ -10,7 +10,7 @@ import sys
 import threading
 from pathlib import Path
 
-from nlmpc_mj.config.experiments import DEFAULT_EXPERIMENT, list_experiments, resolve_experiment
+from nlmpc_mj.config.experiments import DEFAULT_EXPERIMENT, list_experiments
 from nlmpc_mj.errors import ConfigError, NlmpcMjError, OutputError
 
 
@@ -34,6 +34,9 @@ def main(argv: list[str] | None = None) -> int:
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="nlmpc-mj", description="NLMPC of a two-wheel mobile robot: run, list and reproduce experiments."
+    )
+    parser.add_argument(
+        "--version", action=_VersionAction, help="print the versions of nlmpc-mj and its libraries, and exit"
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -118,6 +121,36 @@ def _parser() -> argparse.ArgumentParser:
     )
     fid.set_defaults(func=_fidelity)
     return parser
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: nlmpc-mj's version, and those of the libraries its numbers depend on, on one line."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_line())
+        parser.exit()
+
+
+def version_line() -> str:
+    """``nlmpc-mj X.Y.Z (...mujoco, casadi, numpy, rerun-sdk versions; Python ...)``."""
+    try:
+        from nlmpc_mj.provenance import version
+    except ImportError:  # pragma: no cover - provenance.py not yet there: the installed versions directly
+        import importlib.metadata
+        import platform
+
+        def installed(name: str) -> str:
+            try:
+                return importlib.metadata.version(name)
+            except importlib.metadata.PackageNotFoundError:
+                return "not installed"
+
+        libraries = ", ".join(f"{n} {installed(n)}" for n in ("mujoco", "casadi", "numpy", "rerun-sdk"))
+        return f"nlmpc-mj {installed('nlmpc-mj')} ({libraries}; Python {platform.python_version()})"
+    return version()
 
 
 def _sweep(args: argparse.Namespace) -> int:
@@ -220,11 +253,12 @@ def _fidelity(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from nlmpc_mj.config.load import load_config
     from nlmpc_mj.loop import run_experiment
+    from nlmpc_mj.metrics import warnings_line
     from nlmpc_mj.outputs.files import prepare_output_dir, prepare_output_file, write_outputs
 
     if args.no_rrd and (args.save is not None or args.spawn or args.connect):
         raise ConfigError("--no-rrd", "", "contradicts --save, --spawn and --connect; give one or the other")
-    cfg = load_config(resolve_experiment(args.config), args.overrides)
+    cfg = load_config(args.config, args.overrides)  # a path or an experiment name, as the Python API
     out = prepare_output_dir(args.out if args.out is not None else Path("runs") / cfg.name)
     logger = None
     if not args.no_rrd:
@@ -249,6 +283,9 @@ def _run(args: argparse.Namespace) -> int:
     )
     if m["failure_reason"]:
         print(f"ended early: {m['failure_reason']}")
+    line = warnings_line(m["warnings"])
+    if line is not None:  # the solver's and MuJoCo's warnings, counted: one line, not one per occurrence
+        print(line, file=sys.stderr)
     print(f"wrote {out}/")
     return {"completed": 0, "interrupted": 130}.get(str(m["status"]), 1)
 

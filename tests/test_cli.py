@@ -88,18 +88,23 @@ def test_set_and_out(tmp_path):
     [
         (["run", "missing.toml"], "error: missing.toml: file not found"),
         (
+            ["run", "paper/fig7"],
+            "error: paper/fig7: no such file or experiment name; close experiment names: paper/fig07",
+        ),
+        (
             ["run", str(PAPER / "fig07_exponential.toml"), "--set", "controller.bogus=1"],
-            f"error: {PAPER / 'fig07_exponential.toml'}: controller.bogus: unknown key",
+            "error: --set controller.bogus=1: unknown key; valid keys: P, Q, R",
         ),
         (
             ["run", str(PAPER / "fig07_exponential.toml"), "--set", "controller.prediction_horizon=0"],
-            f"error: {PAPER / 'fig07_exponential.toml'}: controller.prediction_horizon: must be >= 1",
+            "error: --set controller.prediction_horizon=0: must be >= 1",
         ),
         (
             ["run", str(PAPER / "fig07_exponential.toml"), "--set", "controller.dt=nan"],
-            f"error: {PAPER / 'fig07_exponential.toml'}: controller.dt: must be finite",
+            "error: --set controller.dt=nan: must be finite",
         ),
-        (["run", "--set", "nonsense"], "error: --set: nonsense: expected KEY=VALUE"),
+        (["run", "--set", "duration=-1"], "error: --set duration=-1: must be > 0"),
+        (["run", "--set", "nonsense"], "error: --set nonsense: expected KEY=VALUE"),
     ],
 )
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, expected):
@@ -137,3 +142,18 @@ def test_run_by_experiment_name(tmp_path):
     proc = cli("run", "fig04_astolfi", "--out", "a", "--no-figure", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert json.loads((tmp_path / "a" / "metrics.json").read_text())["config"]["controller"]["type"] == "astolfi"
+
+
+def test_version_names_nlmpc_mj_and_its_libraries(capsys):
+    import importlib.metadata
+    import platform
+
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0
+    out = capsys.readouterr().out
+    assert out.splitlines() == [out.strip()]
+    assert out.startswith(f"nlmpc-mj {importlib.metadata.version('nlmpc-mj')} ")
+    for dist in ("mujoco", "casadi", "numpy", "rerun-sdk"):
+        assert f"{dist} {importlib.metadata.version(dist)}" in out
+    assert f"Python {platform.python_version()}" in out
