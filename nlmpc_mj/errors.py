@@ -32,7 +32,8 @@ class ConfigError(NlmpcMjError):
         override (with the key where it is not the override's own, e.g. a table's member)."""
         if self.override is not None:
             own = self.override.partition("=")[0].strip()
-            parts = [f"--set {self.override}", self.key, self.problem] if self.key not in ("", own) else []
+            named = self.key not in ("", own, self.override)
+            parts = [f"--set {self.override}", self.key, self.problem] if named else []
             return ": ".join(parts or [f"--set {self.override}", self.problem])
         parts = [self.source, self.key, self.problem] if self.key else [self.source, self.problem]
         return ": ".join(parts)

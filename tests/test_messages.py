@@ -138,6 +138,9 @@ def test_a_value_from_the_file_names_the_file(text, key, fragment):
         (["plant.mismatch.push={time=-1.0}"], "--set plant.mismatch.push={time=-1.0}: plant.mismatch.push.time: "),
         (["controller.dt.x=1"], "--set controller.dt.x=1: controller.dt: 'dt' is not a table"),
         (["controller.dt"], "--set controller.dt: expected KEY=VALUE"),
+        (["=1"], "--set =1: expected KEY=VALUE"),
+        (["a..b=1"], "--set a..b=1: expected a dotted key, e.g. controller.dt, with no empty part"),
+        ([".=1"], "--set .=1: expected a dotted key"),
     ],
 )
 def test_an_override_is_named_as_given(overrides, line):

@@ -134,6 +134,8 @@ def apply_override(raw: dict[str, Any], item: str) -> None:
     key = key.strip()
     if not sep or not key:
         raise ConfigError("--set", item, "expected KEY=VALUE, e.g. controller.dt=0.1", override=item)
+    if not all(part.strip() for part in key.split(".")):
+        raise ConfigError("--set", key, "expected a dotted key, e.g. controller.dt, with no empty part", override=item)
     try:
         value = tomllib.loads(f"v = {literal.strip()}")["v"]
     except tomllib.TOMLDecodeError:
