@@ -447,7 +447,9 @@ def run_sweep(
             finally:
                 outcomes.close()  # cancels what has not started
     finally:
-        compact_results(results)
+        # a failed rewrite (disk full) leaves the appended rows, which read the same; the next run compacts them
+        with contextlib.suppress(OSError):
+            compact_results(results)
     return rows
 
 
