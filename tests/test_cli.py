@@ -45,9 +45,13 @@ def test_run_default_is_fig07_in_mujoco_and_writes_metrics_trajectory_and_figure
         "max_pitch",
         "tipped",
         "physics_warnings",
+        "physics_messages",
+        "warnings",
         "command_tracking_rms",
     ):
         assert key in metrics
+    assert metrics["warnings"] == {"solver": {}, "physics": {}}
+    assert "warning" not in proc.stderr.lower() and not (tmp_path / "MUJOCO_LOG.TXT").exists()
     rows = list(csv.reader((out / "trajectory.csv").open()))
     assert rows[0] == TRAJECTORY_COLUMNS and len(rows) == 51
     assert (out / "figure.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
