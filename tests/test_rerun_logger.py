@@ -10,6 +10,7 @@ runs on a free port of its own, so two suites can run at once.
 import contextlib
 import csv
 import io
+import itertools
 import json
 import math
 import os
@@ -236,6 +237,44 @@ def test_prediction_at_a_step_equals_the_solver_output(recorded):
     np.testing.assert_allclose(strip[:, :2], result.control.records[k].predicted_states[:, :2], atol=1e-6)
 
 
+def test_the_path_is_sent_in_pieces_that_join_into_the_path_so_far(recorded):
+    """xy/path has one row per control step: the piece driven since the previous step, starting at that step's
+    last point. The pieces join into the whole path (the start, then every decimated plant sample, the pose
+    arrows' origins), and the recording holds each point about once, not once per later step."""
+    out, result = recorded
+    data = read(out / "recording.rrd")
+    pieces = [(t, np.array(strip[0])[:, :2]) for t, strip in column(data["/xy/path"], "LineStrips3D:strips")]
+    assert [t for t, _ in pieces] == pytest.approx(result.control.t)
+    for (_, before), (_, after) in itertools.pairwise(pieces):
+        np.testing.assert_array_equal(after[0], before[-1])  # each piece starts where the last one ended
+    joined = np.concatenate([pieces[0][1]] + [piece[1:] for _, piece in pieces[1:]])
+    arrows = column(data["/xy/robot"], "Arrows3D:origins")
+    last = result.control.t[-1]
+    origins = np.array([o[0][:2] for t, o in arrows if t <= last + 1e-9])
+    np.testing.assert_allclose(joined, np.vstack([result.config.initial_state[:2], origins]), atol=1e-6)
+    assert sum(len(piece) for _, piece in pieces) == len(joined) + len(pieces) - 1
+
+
+def test_the_3d_robot_starts_at_the_initial_state_and_the_follow_frame_tracks_it(recorded):
+    """At t = 0 the chassis is at the experiment's initial state (not the model's reset pose at the origin);
+    robot3d/follow, the 3D view's origin, is the chassis's x-y on the floor at t = 0 and at every sample."""
+    out, result = recorded
+    data = read(out / "recording.rrd")
+    x0, y0, th0 = result.config.initial_state
+    chassis = column(data["/robot3d/bodies/chassis"], "Transform3D:translation")
+    rotation = column(data["/robot3d/bodies/chassis"], "Transform3D:quaternion")
+    assert chassis[0][0] == 0.0 and rotation[0][0] == 0.0
+    np.testing.assert_allclose(np.ravel(chassis[0][1])[:2], [x0, y0], atol=1e-6)
+    qx, qy, qz, qw = np.ravel(rotation[0][1])
+    assert 2 * math.atan2(qz, qw) == pytest.approx(th0, abs=1e-6) and abs(qx) + abs(qy) < 1e-9
+    follow = column(data["/robot3d/follow"], "Transform3D:translation")
+    np.testing.assert_allclose(np.ravel(follow[0][1]), [x0, y0, 0.0], atol=1e-6)
+    bodies = {round(t, 9): np.ravel(v)[:2] for t, v in chassis[1:]}
+    assert len(follow) == len(bodies) + 1
+    for t, v in follow[1:]:
+        np.testing.assert_allclose(np.ravel(v), [*bodies[round(t, 9)], 0.0], atol=1e-6)
+
+
 def test_recording_id_and_properties_name_experiment_seed_and_trial(recorded):
     out, result = recorded
     data = read(out / "recording.rrd")
@@ -271,8 +310,7 @@ def test_an_interrupted_run_leaves_a_valid_recording_and_its_metrics(tmp_path, s
     )
     rrd = tmp_path / "recording.rrd"
     try:
-        # Interrupt once the recording holds some of the run, whatever the machine's speed: the path so far is
-        # logged whole at every sample, so the file (and its verification) grows with the square of the run.
+        # Interrupt once the recording holds some of the run, whatever the machine's speed.
         viewer_probe.wait_until(
             lambda: proc.poll() is not None or (rrd.exists() and rrd.stat().st_size >= 2_000_000),
             timeout=120,
@@ -357,13 +395,21 @@ def _pixels(png: bytes) -> np.ndarray:
 
 
 SERIES_VIEWS = {f"/timeseries/{v}" for v in ("state", "error", "input/u", "input/w", "solver", "wheels", "physics")}
+ROBOT_VIEW = "/robot3d/follow"
+"""The 3D view's origin: the frame that follows the robot."""
+
+
+def _robot_mask(img: np.ndarray) -> np.ndarray:
+    """The robot's pixels: its chassis material (0.2, 0.45, 0.8), shaded, is strongly blue (the floor's checks
+    are a darker, greyer blue)."""
+    return (img[:, :, 2] > 150) & (img[:, :, 2] - img[:, :, 0] > 80) & (img[:, :, 1] < 170)
 
 
 def _counts(view_origin: str, img: np.ndarray) -> int:
     """Pixels of what a view must show: the robot (its chassis material (0.2, 0.45, 0.8), shaded: strongly
     blue), the driven path (white), or a plot's coloured lines."""
-    if view_origin == "/robot3d":
-        return int(((img[:, :, 2] > 150) & (img[:, :, 2] - img[:, :, 0] > 80) & (img[:, :, 1] < 170)).sum())
+    if view_origin == ROBOT_VIEW:
+        return int(_robot_mask(img).sum())
     if view_origin == "/xy":
         return int((img > 220).all(axis=2).sum())
     return int(((img.max(axis=2) - img.min(axis=2)) > 80).sum())
@@ -388,7 +434,7 @@ def test_headless_viewer_shows_the_robot_and_the_plots(recorded, viewer, tmp_pat
     end = result.config.duration
     viewer.open(str(out / "recording.rrd"))
     viewer_probe.wait_until(lambda: _loaded(viewer, round(end * 1e9)), 60, "recording loaded")
-    wanted = {"/xy": 200, "/robot3d": 200, **dict.fromkeys(SERIES_VIEWS, 300)}
+    wanted = {"/xy": 200, ROBOT_VIEW: 200, **dict.fromkeys(SERIES_VIEWS, 300)}
     counts: dict[str, int] = {}
     problems: list[str] = []
 
@@ -415,6 +461,59 @@ def test_headless_viewer_shows_the_robot_and_the_plots(recorded, viewer, tmp_pat
     finally:  # the whole window, for a human to look at
         with contextlib.suppress(ConnectionError):
             (tmp_path / "shot.png").write_bytes(viewer.take_screenshot())
+
+
+CAMERA_TIMES = (0.0, 0.5, 0.8, 1.2, 1.6, 2.0, 3.0, 5.0, 10.0)
+"""When the 3D view is checked: the start, the transient (the robot backs up, turns and drives to the
+setpoint: at 0.5 s and 1.2 s a camera that stood still had the robot at its bottom edge, then out of view),
+and the rest."""
+CAMERA_MARGIN = 0.1
+"""The robot's pixels stay this fraction of the view's width and height away from its edges."""
+
+
+@pytest.mark.viewer
+@pytest.mark.slow
+def test_the_3d_view_keeps_the_robot_in_view_through_the_run(recorded, viewer, tmp_path):
+    """Scrubbing the default run (fig. 7 in MuJoCo) to times through the run, the 3D view's own screenshot
+    shows the robot (its blue chassis, more than 500 pixels) with all its pixels inside the view, at least a
+    tenth of the view's size from each edge, and its centre in the middle half of the view."""
+    out, result = recorded
+    viewer.open(str(out / "recording.rrd"))
+    viewer_probe.wait_until(lambda: _loaded(viewer, round(result.config.duration * 1e9)), 60, "recording loaded")
+    seen: dict[float, str] = {}
+
+    def framed(t: float) -> bool:
+        views = {v.origin: v for v in viewer.get_state().views}
+        if ROBOT_VIEW not in views:
+            seen[t] = f"no view {ROBOT_VIEW} in {sorted(views)}"
+            return False
+        try:
+            png = viewer.take_screenshot(views[ROBOT_VIEW].view_id)
+        except ConnectionError as exc:  # the first frames: the view is not laid out yet
+            seen[t] = str(exc).splitlines()[0]
+            return False
+        (tmp_path / f"robot_t{t:04.1f}.png").write_bytes(png)
+        mask = _robot_mask(_pixels(png))
+        h, w = mask.shape
+        ys, xs = np.nonzero(mask)
+        if len(xs) <= 500:
+            seen[t] = f"{len(xs)} robot pixels in {w}x{h}"
+            return False
+        box = (int(xs.min()), int(xs.max()), int(ys.min()), int(ys.max()))
+        centre = (float(xs.mean()) / w, float(ys.mean()) / h)
+        seen[t] = f"{len(xs)} robot pixels, x {box[:2]} y {box[2:]} of {w}x{h}, centre {centre[0]:.2f}, {centre[1]:.2f}"
+        mx, my = CAMERA_MARGIN * w, CAMERA_MARGIN * h
+        inside = box[0] >= mx and box[1] <= w - 1 - mx and box[2] >= my and box[3] <= h - 1 - my
+        return inside and all(0.25 <= c <= 0.75 for c in centre)
+
+    failed = []
+    for t in CAMERA_TIMES:
+        viewer.set_time("sim_time", duration=t, play_state="paused")
+        try:  # the first screenshots can come before the meshes are drawn: retry a little
+            viewer_probe.wait_until(lambda t=t: framed(t), 30 if t == CAMERA_TIMES[0] else 10, f"t={t}", 0.5)
+        except TimeoutError:
+            failed.append(f"t={t} s: {seen.get(t)}")
+    assert not failed, f"robot not framed: {failed}; screenshots in {tmp_path}"
 
 
 @pytest.mark.viewer
@@ -537,11 +636,13 @@ def test_metrics_document_and_outcome_of_a_completed_run_equal_metrics_json(reco
     out, result = recorded
     data = read(out / "recording.rrd")
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics_document(data) == {k: v for k, v in metrics.items() if k != "config"}
+    assert metrics_document(data) == {k: v for k, v in metrics.items() if k not in ("config", "provenance")}
     assert recording_property(data, "outcome") == {
         "status": "completed",
         "integrated_error": metrics["integrated_error"],
     }
+    # The provenance property is metrics.json's (a None, where there is no git checkout, is left out).
+    assert recording_property(data, "provenance") == {k: v for k, v in metrics["provenance"].items() if v is not None}
     assert metrics["integrated_error"] == result.metrics["integrated_error"] > 0.1
     assert "/events" not in data  # nothing went wrong, so nothing was logged as an event
 
@@ -565,7 +666,7 @@ def test_a_failing_run_logs_each_failure_as_an_event_and_its_outcome(failing):
     for entity in ("wheels", "physics", "input/u/achieved"):
         t, _ = scalars(data[f"/timeseries/{entity}"])
         np.testing.assert_allclose(t, 0.034 * np.arange(1, 1005 // 17 + 1), atol=1e-9, err_msg=entity)
-    assert metrics_document(data) == {k: v for k, v in metrics.items() if k != "config"}
+    assert metrics_document(data) == {k: v for k, v in metrics.items() if k not in ("config", "provenance")}
     assert recording_property(data, "outcome") == {"status": "failed", "integrated_error": metrics["integrated_error"]}
 
 

@@ -2,31 +2,43 @@
 
 Layout of the recording (timeline ``sim_time``):
 
-- ``xy/*``: the top-down view: ``reference`` (circle or setpoint), ``path`` (driven so far), ``prediction``
-  (each NLMPC solve's predicted path), ``robot`` (pose arrow), ``start``.
-- ``robot3d/*``: the MuJoCo robot from its compiled model (rerun-loader-mjcf), and the floor.
+- ``xy/*``: the top-down view: ``reference`` (circle or setpoint), ``path`` (driven so far: one piece per
+  control step, from the previous step's end, shown from t = 0 to the time cursor), ``prediction`` (each
+  NLMPC solve's predicted path), ``robot`` (pose arrow), ``start``.
+- ``robot3d/*``: the MuJoCo robot from its compiled model (rerun-loader-mjcf), from its start pose at t = 0,
+  and the floor; ``robot3d/follow``, a frame at the chassis's x-y on the floor, not turning with it: the
+  3D view's origin, so that its camera follows the robot.
 - ``timeseries/state/*``, ``timeseries/error/*``, ``timeseries/input/*``, ``timeseries/wheels/*``,
   ``timeseries/solver/*``, ``timeseries/physics/*``: scalars. Control-rate series have one row per
   control step and equal trajectory.csv; plant series are decimated to the display rate.
 - ``events``: solver failures, physics failures and interruptions as text-log entries.
-- ``config``: the resolved config (TOML-like JSON) as a text document, and the recording's properties.
+- ``config``: the resolved config (TOML-like JSON) as a text document, and the recording's properties
+  (experiment, config, provenance: nlmpc_mj.provenance, outcome).
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import json
+import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pyarrow as pa  # type: ignore[import-untyped]
 import rerun as rr
 import rerun.blueprint as rrb
+from rerun.chunk import Chunk, RrdReader
+from rerun.encodings import Vec3DBatch
 
 from nlmpc_mj.config.load import config_to_dict
 from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.controllers.base import SolveRecord
 from nlmpc_mj.plants.base import Plant
+from nlmpc_mj.provenance import provenance
 from nlmpc_mj.references import Reference, Setpoint
 from nlmpc_mj.result import Metrics
 
@@ -34,6 +46,8 @@ if TYPE_CHECKING:
     from rerun_loader_mjcf import MJCFLogger
 
 TIMELINE = "sim_time"
+FOLLOW = "robot3d/follow"
+"""The 3D view's origin: the chassis's x-y on the floor (z = 0), without its rotation."""
 FLUSH_EVERY = 200
 """Control steps between batched sends of the control-rate time series."""
 SERIES = {
@@ -85,19 +99,23 @@ class RerunLogger:
         self.trial = trial
         self.rec: rr.RecordingStream | None = None
         """The recording, from ``begin`` on."""
-        self._control: dict[str, list[Any]] = {}
-        """"t": the control times [s]; every other key: that entity's rows (lists of its column values)."""
-        self._path: list[np.ndarray] = []
-        self._plant_rows: list[dict[str, np.ndarray]] = []
-        self._predictions: list[tuple[float, np.ndarray, bool]] = []
+        self._steps: list[tuple[float, np.ndarray, np.ndarray, np.ndarray, SolveRecord | None]] = []
+        """The control steps not yet sent: (t, pose, command, reference, solve record)."""
+        self._intervals: list[tuple[np.ndarray, np.ndarray]] = []
+        """The plant's (step times, poses) per hold interval not yet sent."""
         self._path_ends: list[tuple[float, int]] = []
+        """Per control step not yet sent: (t, how many of ``_intervals`` the robot had driven by then)."""
+        self._path_last = np.zeros(2)
+        """The last point of the path sent: where its next piece starts."""
+        self._path_points = np.zeros((0, 2))
+        """The x-y of the plant-rate rows of the flush under way: the path's new points."""
         self._mjcf: MJCFLogger | None = None
 
     # -- set-up -------------------------------------------------------------------------------
     def begin(self, cfg: ExperimentConfig, reference: Reference, plant: Plant) -> None:
         rec = rr.RecordingStream("nlmpc-mj", recording_id=recording_id(cfg, self.trial))
         if self.sink.save is not None:
-            rec.save(self.sink.save, default_blueprint=blueprint(cfg, reference))
+            _save(rec, self.sink.save, cfg, reference)
         elif self.sink.spawn:
             rec.spawn(default_blueprint=blueprint(cfg, reference))
         elif self.sink.connect is not None:
@@ -109,16 +127,12 @@ class RerunLogger:
         resolved = config_to_dict(cfg)
         rec.send_property("experiment", rr.AnyValues(name=cfg.name, seed=cfg.seed, trial=self.trial))
         rec.send_property("config", rr.AnyValues(json=json.dumps(resolved)))
+        versions: dict[str, Any] = provenance()
+        rec.send_property("provenance", rr.AnyValues(**versions))  # a None (no git checkout) is left out
         rec.log("config", rr.TextDocument(_config_markdown(resolved), media_type=rr.MediaType.MARKDOWN), static=True)
         self._log_reference(cfg, reference)
+        rec.send_chunks(_static_chunks("styles", _log_styles))
         self._log_bounds(cfg)
-        for entity, names in SERIES.items():
-            colours = [[255, 127, 14]] if entity.endswith("commanded") else _palette(len(names))
-            rec.log(f"timeseries/{entity}", rr.SeriesLines(names=names, colors=colours), static=True)
-        rec.log("xy/robot", rr.Arrows3D.from_fields(colors=[255, 200, 40], radii=0.006), static=True)
-        rec.log("xy/path", rr.LineStrips3D.from_fields(colors=[240, 240, 240], radii=0.003), static=True)
-        rec.log("xy/prediction", rr.LineStrips3D.from_fields(radii=0.003), static=True)
-        rec.log("xy/prediction_points", rr.Points3D.from_fields(colors=[80, 160, 255], radii=0.006), static=True)
         rec.set_time(TIMELINE, duration=0.0)
         start = plant.pose()
         rec.log(
@@ -126,14 +140,14 @@ class RerunLogger:
             rr.Points3D([_lift(start[:2])], radii=0.012, colors=[60, 200, 90], labels=["start"]),
             static=True,
         )
-        self._path = [start[:2]]
+        self._path_last = np.asarray(start[:2], dtype=float)
         model = plant.model
         if model is not None:
-            from rerun_loader_mjcf import MJCFLogger
-
-            self._mjcf = MJCFLogger(model, entity_path_prefix="robot3d")
-            self._mjcf.log_model(recording=rec)
-            self._bodies = [self._mjcf.paths.body_path(model.body(i).name or f"body_{i}") for i in range(model.nbody)]
+            self._mjcf = mjcf = _model_logger()(model, entity_path_prefix="robot3d")
+            rec.send_chunks(_static_chunks(f"model {_model_digest(model)}", lambda r: mjcf.log_model(recording=r)))
+            self._bodies = mjcf.body_paths()
+            mjcf.pose(plant, self._bodies, rec)  # the bodies at t = 0: the run's start, not the model's reset pose
+            rec.log(FOLLOW, rr.Transform3D(translation=_lift(start[:2])))
 
     def _stream(self) -> rr.RecordingStream:
         """The recording ``begin`` opened."""
@@ -176,12 +190,7 @@ class RerunLogger:
         ctrl = cfg.controller
         rec = self._stream()
         for name, (lo, hi) in (("u", ctrl.u_bounds), ("w", ctrl.w_bounds)):
-            for side, value in (("lower", lo), ("upper", hi)):
-                rec.log(
-                    f"timeseries/input/{name}/bound_{side}",
-                    rr.SeriesLines(colors=[120, 120, 120], names=f"{name} {side} bound"),
-                    static=True,
-                )
+            for side, value in (("lower", lo), ("upper", hi)):  # their style: _log_styles
                 rec.send_columns(
                     f"timeseries/input/{name}/bound_{side}",
                     indexes=[ends],
@@ -189,50 +198,44 @@ class RerunLogger:
                 )
 
     # -- per step ---------------------------------------------------------------------------------
+    # Buffered: a control step and an interval only keep references; the flushes convert and send in bulk.
     def control(
         self, t: float, pose: np.ndarray, command: np.ndarray, ref: np.ndarray, record: SolveRecord | None
     ) -> None:
-        c = self._control
-        c.setdefault("t", []).append(t)
-        c.setdefault("state", []).append([pose[0], pose[1], pose[2], ref[0], ref[1], ref[2]])
-        c.setdefault("error", []).append([float(np.hypot(pose[0] - ref[0], pose[1] - ref[1])), pose[2] - ref[2]])
-        c.setdefault("input/u/commanded", []).append([command[0]])
-        c.setdefault("input/w/commanded", []).append([command[1]])
-        if record is not None:
-            c.setdefault("solver", []).append([1e3 * record.solve_time, float(record.iterations), record.cost])
-        if record is not None:
-            self._predictions.append((t, _lift(record.predicted_states[:, :2], 0.002), record.success))
-        self._path_ends.append((t, len(self._path)))
-        if len(c["t"]) % FLUSH_EVERY == 0:
+        self._steps.append((t, pose, command, ref, record))
+        self._path_ends.append((t, len(self._intervals)))
+        if len(self._steps) >= FLUSH_EVERY:
             self._flush_control()
 
     def interval(self, times: np.ndarray, poses: np.ndarray, plant: Plant) -> None:
-        if not len(times):
-            return
-        snap = plant.snapshot(self.stride)
+        if len(times):
+            self._intervals.append((times, poses))
+            self._plant = plant
+
+    def _flush_plant(self) -> np.ndarray:
+        """Send the plant-rate rows of the buffered intervals (every ``stride``-th step), one send_columns per
+        entity; return the number of those rows within the first 1, 2, ... of the intervals (for the path)."""
+        intervals, self._intervals = self._intervals, []
+        if not intervals:
+            return np.zeros(0, dtype=int)
+        times = np.concatenate([t for t, _ in intervals])
+        poses = np.concatenate([p for _, p in intervals])
+        steps = np.cumsum([len(t) for t, _ in intervals])
+        snap = self._plant.snapshot(self.stride)  # every step since the last flush, decimated over the run
         index = snap.pop("index")
         index = index[index < len(times)]  # a failed interval returns fewer poses than it stepped
+        rows = np.searchsorted(index, steps)
         if not len(index):
-            return
-        p = poses[index]
-        self._path.extend(p[:, :2])
-        rows = {"t": times[index], "pose": p}
-        rows.update({k: v[: len(index)] for k, v in snap.items()})
-        self._plant_rows.append(rows)
-        self._plant = plant
-
-    def _flush_plant(self) -> None:
-        """Send the buffered plant-rate rows: one send_columns per entity per flush."""
-        if not self._plant_rows:
-            return
-        cat = {k: np.concatenate([r[k] for r in self._plant_rows]) for k in self._plant_rows[0]}
-        self._plant_rows = []
+            return rows
+        cat = {"t": times[index], "pose": poses[index], **{k: v[: len(index)] for k, v in snap.items()}}
         cat.update(self._plant.telemetry({k: v for k, v in cat.items() if k not in ("t", "pose")}))
         col = [rr.TimeColumn(TIMELINE, duration=cat["t"])]
         send = self._stream().send_columns
         p = cat["pose"]
         heading = 0.1 * np.column_stack([np.cos(p[:, 2]), np.sin(p[:, 2]), np.zeros(len(p))])
         send("xy/robot", indexes=col, columns=rr.Arrows3D.columns(origins=_lift(p[:, :2], 0.003), vectors=heading))
+        if self._mjcf is not None:
+            send(FOLLOW, indexes=col, columns=rr.Transform3D.columns(translation=_lift(p[:, :2])))
         series = {}
         if "achieved" in cat:
             series.update({"input/u/achieved": cat["achieved"][:, :1], "input/w/achieved": cat["achieved"][:, 1:]})
@@ -251,11 +254,15 @@ class RerunLogger:
         if self._mjcf is not None and "body_pos" in cat:
             quat = cat["body_quat"][:, :, [1, 2, 3, 0]]  # MuJoCo w x y z -> Rerun x y z w
             for b, path in enumerate(self._bodies):
+                if b == 0:
+                    continue  # the world body: it never moves (log_model posed it)
                 send(
                     path,
                     indexes=col,
                     columns=rr.Transform3D.columns(translation=cat["body_pos"][:, b], quaternion=quat[:, b]),
                 )
+        self._path_points = cat["pose"][:, :2]
+        return rows
 
     def event(self, t: float, level: str, text: str) -> None:
         rec = self._stream()
@@ -275,55 +282,82 @@ class RerunLogger:
             "outcome",
             rr.AnyValues(status=str(metrics.get("status")), integrated_error=np.nan if error is None else float(error)),
         )
-        self.rec.flush()
-        self.rec.disconnect()
+        self.rec.disconnect()  # flushes everything logged, then closes the file or connection
 
     def _flush_control(self) -> None:
-        c = self._control
-        if c.get("t"):
-            col = [rr.TimeColumn(TIMELINE, duration=c["t"])]
-            send = self._stream().send_columns
-            for key, rows in c.items():
-                if key != "t":
-                    send(
-                        f"timeseries/{key}",
-                        indexes=col,
-                        columns=rr.Scalars.columns(scalars=np.asarray(rows, dtype=float)),
-                    )
-            self._control = {}
-        self._flush_plant()
-        self._flush_paths()
-
-    def _flush_paths(self) -> None:
-        """Predictions and the path so far, one row per control step, in one send_columns each."""
+        """Send everything buffered: control-rate series and predictions, plant-rate rows, the path."""
+        steps, self._steps = self._steps, []
         send = self._stream().send_columns
-        if self._predictions:
-            times = [t for t, _, _ in self._predictions]
-            strips = [p for _, p, _ in self._predictions]
-            colours = [[80, 160, 255] if ok else [255, 150, 40] for _, _, ok in self._predictions]
-            col = [rr.TimeColumn(TIMELINE, duration=times)]
-            ones = [1] * len(strips)
-            send(
-                "xy/prediction",
-                indexes=col,
-                columns=rr.LineStrips3D.columns(strips=strips, colors=colours).partition(ones),
-            )
-            send(
-                "xy/prediction_points",
-                indexes=col,
-                columns=rr.Points3D.columns(positions=np.concatenate(strips)).partition([len(p) for p in strips]),
-            )
-            self._predictions = []
-        if self._path_ends:
-            path = _lift(np.array(self._path), 0.001)
-            col = [rr.TimeColumn(TIMELINE, duration=[t for t, _ in self._path_ends])]
-            strips = [path[:n] for _, n in self._path_ends]
-            send("xy/path", indexes=col, columns=rr.LineStrips3D.columns(strips=strips).partition([1] * len(strips)))
-            self._path_ends = []
+        if steps:
+            col = [rr.TimeColumn(TIMELINE, duration=[s[0] for s in steps])]
+            pose = np.array([s[1] for s in steps], dtype=float)
+            command = np.array([s[2] for s in steps], dtype=float)
+            ref = np.array([s[3] for s in steps], dtype=float)
+            series = {
+                "state": np.column_stack([pose, ref]),
+                "error": np.column_stack([np.hypot(*(pose[:, :2] - ref[:, :2]).T), pose[:, 2] - ref[:, 2]]),
+                "input/u/commanded": command[:, :1],
+                "input/w/commanded": command[:, 1:],
+            }
+            for key, values in series.items():
+                send(f"timeseries/{key}", indexes=col, columns=rr.Scalars.columns(scalars=values))
+            solved = [(t, record) for t, _, _, _, record in steps if record is not None]
+            if solved:
+                self._send_solves(solved)
+        self._path_points = np.zeros((0, 2))
+        rows = self._flush_plant()
+        self._flush_path(rows)
+
+    def _send_solves(self, solved: list[tuple[float, SolveRecord]]) -> None:
+        """Solver series and predictions (blue, or orange where the solve failed), one row per solve."""
+        send = self._stream().send_columns
+        col = [rr.TimeColumn(TIMELINE, duration=[t for t, _ in solved])]
+        stats = [[1e3 * r.solve_time, float(r.iterations), r.cost] for _, r in solved]
+        send("timeseries/solver", indexes=col, columns=rr.Scalars.columns(scalars=np.array(stats, dtype=float)))
+        strips = [_lift(r.predicted_states[:, :2], 0.002) for _, r in solved]
+        colours = [[80, 160, 255] if r.success else [255, 150, 40] for _, r in solved]
+        lengths = [len(p) for p in strips]
+        points = np.concatenate(strips)
+        ones = [1] * len(strips)
+        send(
+            "xy/prediction",
+            indexes=col,
+            columns=rr.LineStrips3D.columns(strips=_strips(points, lengths), colors=colours).partition(ones),
+        )
+        send("xy/prediction_points", indexes=col, columns=rr.Points3D.columns(positions=points).partition(lengths))
+
+    def _flush_path(self, rows: np.ndarray) -> None:
+        """The path, one row per control step: the piece driven since the previous step, from that step's last
+        point on. The recording grows with the run's length, not its square; the top-down view shows every
+        piece from t = 0 to the time cursor (a visible time range), which draws the path so far.
+
+        Args:
+            rows: How many of the plant-rate rows just sent lie within the first 1, 2, ... intervals.
+        """
+        ends_at, self._path_ends = self._path_ends, []
+        if not ends_at:
+            return
+        points = _lift(np.vstack([self._path_last, self._path_points]), 0.001)
+        ends = [1 + (int(rows[n - 1]) if n else 0) for _, n in ends_at]
+        starts = [0] + [n - 1 for n in ends[:-1]]
+        pieces = [points[a:b] for a, b in zip(starts, ends, strict=True)]
+        strips = _strips(np.concatenate(pieces), [len(piece) for piece in pieces])
+        col = [rr.TimeColumn(TIMELINE, duration=[t for t, _ in ends_at])]
+        self._stream().send_columns(
+            "xy/path", indexes=col, columns=rr.LineStrips3D.columns(strips=strips).partition([1] * len(pieces))
+        )
+        self._path_last = points[ends[-1] - 1, :2]
+
+
+def _layout(cfg: ExperimentConfig, reference: Reference | None) -> tuple:
+    """All that ``blueprint`` depends on."""
+    centre, size = _scene_extent(cfg, reference)
+    return (cfg.plant.type, cfg.controller.is_mpc, *np.round(centre, 9).tolist(), round(size, 9))
 
 
 def blueprint(cfg: ExperimentConfig, reference: Reference | None = None) -> rrb.Blueprint:
-    """The default layout: top-down and 3D views on the left, time series on the right."""
+    """The default layout: top-down and 3D views on the left, time series on the right. It depends on the
+    config only through ``_layout``."""
     centre, size = _scene_extent(cfg, reference)
     top = rrb.EyeControls3D(
         kind=rrb.Eye3DKind.Orbital,
@@ -331,22 +365,37 @@ def blueprint(cfg: ExperimentConfig, reference: Reference | None = None) -> rrb.
         look_target=[centre[0], centre[1], 0.0],
         eye_up=[0.0, 1.0, 0.0],
     )
+    so_far = rrb.VisibleTimeRange(
+        TIMELINE, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.cursor_relative()
+    )
     spatial = [
         rrb.Spatial3DView(
             origin="xy",
             name="Top-down x-y: path (white), reference (red), prediction (blue), robot",
             eye_controls=top,
             line_grid=rrb.LineGrid3D(spacing=0.1),
+            overrides={"/xy/path": so_far},
         )
     ]
     if cfg.plant.type == "mujoco":
+        # The view's origin is the follow frame: the camera keeps its place behind and above the robot while
+        # the floor moves under it. (An EyeControls3D tracking_entity follows an entity's bounding box, and
+        # the chassis's body entity has none: the camera stood still and lost the robot in the transient.)
         follow = rrb.EyeControls3D(
             kind=rrb.Eye3DKind.Orbital,
             position=[-0.6, -0.6, 0.45],
-            look_target=[0, 0, 0],
-            tracking_entity="robot3d/bodies/chassis",
+            look_target=[0.0, 0.0, 0.03],
+            eye_up=[0.0, 0.0, 1.0],
         )
-        spatial.append(rrb.Spatial3DView(origin="robot3d", name="Robot (MuJoCo), camera follows", eye_controls=follow))
+        spatial.append(
+            rrb.Spatial3DView(
+                origin=FOLLOW,
+                contents="/robot3d/**",
+                name="Robot (MuJoCo), camera follows",
+                eye_controls=follow,
+                spatial_information=rrb.archetypes.SpatialInformation(target_frame="tf#/" + FOLLOW),
+            )
+        )
     series = [
         rrb.TimeSeriesView(origin="timeseries/state", name="States x, y, theta and references"),
         rrb.TimeSeriesView(origin="timeseries/error", name="Errors: position [m], heading [rad]"),
@@ -382,6 +431,134 @@ def _scene_extent(cfg: ExperimentConfig, reference: Reference | None) -> tuple[n
     pts = np.vstack(points)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     return (lo + hi) / 2, float(max(hi - lo) / 2 + 0.3)
+
+
+def _log_styles(rec: rr.RecordingStream) -> None:
+    """The static styles of the series and the top-down entities: the same in every run."""
+    for entity, names in SERIES.items():
+        colours = [[255, 127, 14]] if entity.endswith("commanded") else _palette(len(names))
+        rec.log(f"timeseries/{entity}", rr.SeriesLines(names=names, colors=colours), static=True)
+    for name in ("u", "w"):
+        for side in ("lower", "upper"):
+            rec.log(
+                f"timeseries/input/{name}/bound_{side}",
+                rr.SeriesLines(colors=[120, 120, 120], names=f"{name} {side} bound"),
+                static=True,
+            )
+    rec.log("xy/robot", rr.Arrows3D.from_fields(colors=[255, 200, 40], radii=0.006), static=True)
+    rec.log("xy/path", rr.LineStrips3D.from_fields(colors=[240, 240, 240], radii=0.003), static=True)
+    rec.log("xy/prediction", rr.LineStrips3D.from_fields(radii=0.003), static=True)
+    rec.log("xy/prediction_points", rr.Points3D.from_fields(colors=[80, 160, 255], radii=0.006), static=True)
+
+
+def _save(rec: rr.RecordingStream, path: Path, cfg: ExperimentConfig, reference: Reference) -> None:
+    """``rec.save(path, default_blueprint=blueprint(cfg, reference))``, with the blueprint made once per layout
+    in a process and sent as chunks (building it logs about 60 blueprint entries, 4-8 ms). Through rerun's
+    bindings: where another rerun version lacks them, the public call."""
+    try:
+        import rerun_bindings
+
+        key = _layout(cfg, reference)
+        chunks = _BLUEPRINTS.get(key)
+        if chunks is None:
+            from rerun.blueprint.api import create_in_memory_blueprint
+
+            made = create_in_memory_blueprint(application_id="nlmpc-mj", blueprint=blueprint(cfg, reference))
+            with tempfile.TemporaryDirectory(prefix="nlmpc-mj-rrd-") as tmp:
+                file = Path(tmp) / "blueprint.rrd"
+                file.write_bytes(made.drain_as_bytes())
+                reader = RrdReader(file)
+                (store,) = reader.blueprints()
+                chunks = list(reader.stream(store=store))
+            _BLUEPRINTS[key] = chunks
+        stream = rr.RecordingStream._from_native(
+            rerun_bindings.new_blueprint(
+                application_id="nlmpc-mj", make_default=False, make_thread_default=False, default_enabled=True
+            )
+        )
+        stream.send_chunks(chunks)
+        storage = stream.memory_recording().storage
+    except (AttributeError, ImportError, TypeError, ValueError):
+        rec.save(path, default_blueprint=blueprint(cfg, reference))
+        return
+    rerun_bindings.save(path=str(path), default_blueprint=storage, recording=rec.to_native())
+
+
+_BLUEPRINTS: dict[tuple, list[Chunk]] = {}
+"""The default blueprint's chunks per layout (``_layout``), per process."""
+
+_STATIC: dict[str, list[Chunk]] = {}
+"""Static content that does not change between runs (styles, a model's geometry), as chunks, per process."""
+
+
+def _static_chunks(key: str, log: Callable[[rr.RecordingStream], None]) -> list[Chunk]:
+    """The chunks ``log`` writes (static, or at t = 0), made once per ``key`` in a process and sent whole to
+    each recording: one call, instead of about 80 log calls of about 0.1 ms each per run. (Their log_time is
+    when they were made.)"""
+    chunks = _STATIC.get(key)
+    if chunks is None:
+        with tempfile.TemporaryDirectory(prefix="nlmpc-mj-rrd-") as tmp:
+            path = Path(tmp) / "static.rrd"
+            rec = rr.RecordingStream("nlmpc-mj", recording_id="static")
+            rec.save(path)
+            rec.set_time(TIMELINE, duration=0.0)  # what is not static (a model's primitives) is at t = 0
+            log(rec)
+            rec.disconnect()
+            chunks = [c for c in RrdReader(path).stream() if not c.entity_path.startswith("/__")]
+        _STATIC[key] = chunks
+    return chunks
+
+
+_MODEL_FIELDS = (
+    *("geom_type", "geom_size", "geom_pos", "geom_quat", "geom_rgba", "geom_matid", "geom_dataid", "geom_bodyid"),
+    *("geom_contype", "geom_conaffinity", "geom_group", "mat_rgba", "mat_texid", "mat_texrepeat"),
+    *("tex_width", "tex_height", "tex_data", "mesh_vert", "mesh_face", "body_parentid", "names"),
+)
+
+
+def _model_digest(model: Any) -> str:
+    """What a model's logged geometry depends on (geoms, materials, textures, meshes, bodies, names)."""
+    digest = hashlib.sha1()
+    for name in _MODEL_FIELDS:
+        digest.update(np.ascontiguousarray(getattr(model, name)).tobytes())
+    return digest.hexdigest()
+
+
+@functools.cache
+def _model_logger() -> type[MJCFLogger]:
+    """rerun-loader-mjcf's MJCFLogger, whose ``log_model`` logs the static geometry only, and whose ``pose``
+    logs the bodies at a plant's start (imported on first use: MuJoCo runs only)."""
+    import mujoco
+    from rerun_loader_mjcf import MJCFLogger
+
+    class ModelLogger(MJCFLogger):
+        def log_data(self, data: Any, recording: rr.RecordingStream | None = None) -> None:
+            """Nothing: log_model's poses would be the model's reset pose; ``pose`` logs the run's."""
+
+        def body_paths(self) -> list[str]:
+            """Each body's entity path, by body id (as log_data names them; mj_id2name, not the slow
+            model.body(i))."""
+            names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(self.model.nbody)]
+            return [self.paths.body_path(name or f"body_{i}") for i, name in enumerate(names)]
+
+        def pose(self, plant: Plant, paths: list[str], recording: rr.RecordingStream) -> None:
+            """log_data's transforms, of the plant's MjData (its start)."""
+            data = getattr(plant, "data", None)
+            if data is None:
+                data = mujoco.MjData(self.model)
+                mujoco.mj_forward(self.model, data)
+            for path, pos, quat in zip(paths, data.xpos, data.xquat, strict=True):
+                recording.log(path, rr.Transform3D(translation=pos, quaternion=quat[[1, 2, 3, 0]]))
+
+    return ModelLogger
+
+
+def _strips(points: np.ndarray, lengths: list[int]) -> pa.Array:
+    """Line strips as one Arrow list array: ``points`` (sum of lengths, 3), split into strips of ``lengths``
+    points (one conversion, not one per strip)."""
+    offsets = pa.array(np.concatenate([[0], np.cumsum(lengths)]), type=pa.int32())
+    inner = Vec3DBatch(np.asarray(points, dtype=np.float32)).as_arrow_array()
+    return pa.ListArray.from_arrays(offsets, inner, type=rr.components.LineStrip3DBatch._ARROW_DATATYPE)
 
 
 def _palette(n: int) -> list[list[int]]:
