@@ -2,6 +2,7 @@
 another folder with nothing of the checkout on the path."""
 
 import json
+import re
 import subprocess
 import sys
 import zipfile
@@ -84,3 +85,31 @@ def test_the_installed_package_lists_and_runs_its_own_experiments_from_another_f
     assert metrics["config"]["plant"]["type"] == "mujoco" and metrics["physics_warnings"] == {}
     assert (tmp_path / "out" / "figure.png").read_bytes()[:4] == b"\x89PNG"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # nothing else written in the working folder
+
+
+def readme_python_examples():
+    """Every ```python block of the README, in order."""
+    return re.findall(r"^```python\n(.*?)^```", (ROOT / "README.md").read_text(encoding="utf-8"), re.M | re.S)
+
+
+def test_the_readmes_python_examples_run_from_another_folder_against_the_installed_package(site, tmp_path):
+    """What a new user does after `pip install .`: copy the README's Python into a script and run it, anywhere."""
+    examples = readme_python_examples()
+    assert examples, "the README has a Python example"
+    for i, code in enumerate(examples):
+        script = tmp_path / f"readme_example_{i}.py"
+        # The example runs as written, after a check that it is the packaged copy that it imports.
+        check = f"import nlmpc_mj\nassert nlmpc_mj.__file__ == {str(site / 'nlmpc_mj' / '__init__.py')!r}\n"
+        script.write_text(check + code, encoding="utf-8")
+        proc = python(site, tmp_path, str(script))
+        assert proc.returncode == 0, f"README example {i}:\n{code}\n{proc.stderr}"
+        assert "Traceback" not in proc.stderr and "warning" not in proc.stderr.lower(), proc.stderr
+        printed = proc.stdout.splitlines()
+        assert len(printed) == len(re.findall(r"^print\(", code, re.M)), proc.stdout  # a line per print
+        if 'metrics["status"]' in code:  # the run's status and its integrated error
+            status, error = printed[0].split()
+            assert status == "completed" and 0.0 < float(error) < 10.0, proc.stdout
+        if ".shape" in code:  # numpy shapes, as the comments say
+            assert all(re.fullmatch(r"\(\d+(, \d+)*\)", line) for line in printed if line.startswith("(")), printed
+    leftovers = {p.name for p in tmp_path.iterdir()} - {f"readme_example_{i}.py" for i in range(len(examples))}
+    assert leftovers <= {"runs"} and not (tmp_path / "MUJOCO_LOG.TXT").exists()
