@@ -399,7 +399,7 @@ def run_sweep(
     records and the passing trials' recordings are deleted; "all" keeps them; "none" records nothing.
     """
     header = columns(sweep)
-    new_file = not results.exists() or results.stat().st_size == 0
+    new_file = _prepare_append(results, header)
     rrd_dir = results.parent / "rrd"
     if rrd_mode != "none":
         rrd_dir.mkdir(parents=True, exist_ok=True)
@@ -470,14 +470,12 @@ def compact_results(results: Path) -> None:
     """Rewrite ``results`` with one row per trial, its last (a rerun supersedes), if it has more.
 
     The rewrite goes through a temporary file and a rename, so a crash in the middle leaves the old file
-    (which :func:`read_results` and :func:`completed_indices` read the same way).
+    (which :func:`read_results` and :func:`completed_indices` read the same way). A last row cut short
+    (a process killed while writing it) is dropped.
     """
     if not results.exists():
         return
-    with results.open(newline="") as handle:
-        reader = csv.DictReader(handle)
-        header = list(reader.fieldnames or [])
-        every = list(reader)
+    header, every = _parse_rows(results)
     kept = _last_per_trial(every)
     if len(kept) == len(every):
         return
@@ -491,14 +489,60 @@ def compact_results(results: Path) -> None:
 
 
 def _last_per_trial(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Each trial's last row, where it stands in the file (rows without an index are kept)."""
+    """Each trial's last row (by index and controller), where it stands in the file."""
     last = {(row.get("index"), row.get("controller")): i for i, row in enumerate(rows)}
     return [row for i, row in enumerate(rows) if last[(row.get("index"), row.get("controller"))] == i]
 
 
+def _complete_text(results: Path) -> str:
+    """``results``'s text up to its last complete line (a write cut short by a kill leaves a partial one)."""
+    try:
+        text = results.read_bytes().decode()
+    except UnicodeDecodeError as exc:
+        problem = f"not a results.csv (not text: {exc}); move it away or choose another --out"
+        raise OutputError(f"{results}: {problem}") from None
+    return text if text.endswith("\n") else text[: text.rfind("\n") + 1]
+
+
+def _parse_rows(results: Path) -> tuple[list[str], list[dict[str, Any]]]:
+    """``results``'s header and complete rows; OutputError if it is not a sweep's results.csv."""
+    try:
+        reader = csv.DictReader(io.StringIO(_complete_text(results), newline=""))
+        rows = list(reader)
+        header = list(reader.fieldnames or [])
+    except csv.Error as exc:
+        raise OutputError(f"{results}: not a results.csv ({exc}); move it away or choose another --out") from None
+    missing = [k for k in ("index", "controller", "status") if k not in header]
+    if header and missing:
+        raise OutputError(
+            f"{results}: not a sweep's results.csv (no {', '.join(missing)} column); move it away or choose "
+            "another --out"
+        )
+    return header, rows
+
+
 def _read_rows(results: Path) -> list[dict[str, Any]]:
-    with results.open(newline="") as handle:
-        return _last_per_trial(list(csv.DictReader(handle)))
+    return _last_per_trial(_parse_rows(results)[1])
+
+
+def _prepare_append(results: Path, header: list[str]) -> bool:
+    """Check that ``results`` (if it has rows) was written with ``header`` and drop a partial last line, so
+    that new rows can be appended; True if it is new or empty (the header is to be written)."""
+    if not results.exists() or results.stat().st_size == 0:
+        return True
+    found, _ = _parse_rows(results)
+    if not found and ",".join(header).startswith(results.read_text().strip()):  # a header cut short
+        os.truncate(results, 0)
+        return True
+    if found != header:
+        raise OutputError(
+            f"{results}: written by a different sweep (its columns differ from this sweep file's); "
+            "resume with the sweep file that wrote it, or choose another --out"
+        )
+    size = len(_complete_text(results).encode())
+    if size < results.stat().st_size:
+        os.truncate(results, size)
+    return False
 
 
 def exit_status(rows: list[dict[str, Any]]) -> int:

@@ -6,6 +6,7 @@ whether some trial has no result. On the local process pool and on a Dask cluste
 import csv
 import io
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -19,6 +20,7 @@ from sweeps import SWEEP, Inline, comparable, margin_sweep, run
 
 import nlmpc_mj.robustness.margin as margin_module
 import nlmpc_mj.robustness.runner as runner
+from nlmpc_mj.errors import OutputError
 from nlmpc_mj.robustness.margin import margins_markdown, run_margins
 from nlmpc_mj.robustness.report import summary_markdown
 from nlmpc_mj.robustness.runner import (
@@ -202,6 +204,59 @@ def test_a_crash_during_the_rewrite_leaves_results_csv_as_it_was(sweep, tmp_path
     # run_sweep's own compaction at its end fails the same way without losing the rows
     run_sweep(sweep, [], Inline(), results, "none")
     assert results.read_bytes() == before
+
+
+def test_a_row_cut_short_by_a_kill_is_dropped_and_its_trial_rerun(sweep, clean, tmp_path):
+    """A sweep killed while writing a row leaves half a line: it is not a result, and the resumed sweep's rows
+    do not run into it."""
+    results = tmp_path / "r.csv"
+    run(sweep, Inline(), results)
+    *kept, last = results.read_bytes().decode().splitlines(keepends=True)
+    cut = int(next(csv.reader([last]))[0])
+    results.write_bytes(("".join(kept) + last[: len(last) // 2]).encode())  # no line end
+    done = completed_indices(results)
+    assert done == set(range(8)) - {cut} and len(read_results(results)) == 7
+    resumed = run(sweep, Inline(), results, [t for t in trials(sweep) if t.index not in done])
+    assert data_lines(results) == 8 and comparable(resumed) == comparable(clean)
+
+
+@pytest.mark.parametrize(
+    ("content", "problem"),
+    [
+        (b"\x89PNG\r\n\x1a\n\x00\xff\xfe", "not a results.csv (not text"),
+        (b"a,b,c\r\n1,2,3\r\n", "not a sweep's results.csv (no index, controller, status column)"),
+    ],
+)
+def test_resume_refuses_a_file_that_is_not_a_results_csv(sweep, tmp_path, content, problem):
+    results = tmp_path / "r.csv"
+    results.write_bytes(content)
+    for call in (completed_indices, read_results, lambda r: run_sweep(sweep, trials(sweep), Inline(), r, "none")):
+        with pytest.raises(OutputError, match=re.escape(problem)):
+            call(results)
+    assert results.read_bytes() == content
+
+
+def test_resume_refuses_the_results_csv_of_another_sweep(sweep, tmp_path):
+    """Its columns differ (here: no Monte Carlo key): appending would put values under the wrong columns."""
+    path = tmp_path / "grid.toml"
+    path.write_text(SWEEP.split("[montecarlo]")[0])
+    results = tmp_path / "r.csv"
+    run(load_sweep(path), Inline(), results)
+    before = results.read_bytes()
+    with pytest.raises(OutputError, match="written by a different sweep"):
+        run_sweep(sweep, trials(sweep), Inline(), results, "none")
+    assert results.read_bytes() == before
+
+
+def test_cli_sweep_resume_on_a_file_that_is_not_a_results_csv_is_bad_input(tmp_path):
+    path = tmp_path / "small.toml"
+    path.write_text(SWEEP)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "results.csv").write_bytes(b"\x00\xff\xfe binary")
+    proc = cli(["sweep", str(path), "--out", str(out), "--workers", "1", "--rrd", "none", "--resume"])
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stderr.startswith(f"error: {out / 'results.csv'}: not a results.csv (not text")
 
 
 # --- Dask --------------------------------------------------------------------------------------------------
