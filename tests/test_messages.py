@@ -1,6 +1,8 @@
 """Errors that name their cause: a value from --set names the override, a problem between keys names the key
 the user set (with what would be valid), and experiments load by name from the Python API as from the CLI."""
 
+import random
+
 import pytest
 from paths import MUJOCO, PAPER
 
@@ -100,6 +102,14 @@ MISATTRIBUTED = [
         "runs reference.u_r to t = 13 s",
     ),
     (FIG07, None, ['reference.type="circle"'], "reference.type", 'reference.type="circle"', "reference.pose"),
+    (
+        str(PAPER / "fig03_samson.toml"),  # a feedback law: dt defaults to the plant step
+        None,
+        ["plant.timestep=1000.0"],
+        "plant.timestep",
+        "plant.timestep=1000.0",
+        "controller.dt defaults to it, and controller.dt must be <= duration (10.0 s)",
+    ),
 ]
 
 
@@ -189,3 +199,50 @@ def test_the_cli_and_the_api_give_the_same_unknown_name_error(tmp_path, capsys, 
     monkeypatch.chdir(tmp_path)
     assert main(["run", "paper/fig7"]) == 2
     assert capsys.readouterr().err == f"error: {error('paper/fig7').one_line()}\n"
+
+
+def _keys(table, prefix=""):
+    for k, v in table.items():
+        yield prefix + k
+        if isinstance(v, dict):
+            yield from _keys(v, f"{prefix}{k}.")
+
+
+def test_random_overrides_of_valid_experiments_are_blamed_on_an_override_and_never_crash():
+    """The shipped files are valid: whatever a few random overrides break, the error names one of them, as one
+    line, and nothing but ConfigError is raised."""
+    from nlmpc_mj.config.load import config_to_dict
+
+    files = [
+        "mujoco/fig07_feasible",
+        "paper/fig10_tracking_nonlinear",
+        "paper/fig03_samson",
+        "paper/fig08_terminal_constraint",
+    ]
+    keys = sorted({k for f in files for k in _keys(config_to_dict(load_config(f)))})
+    keys += ["plant.mismatch.push.time", "plant.mismatch.push.force", "reference.radius", "reference.u_r"]
+    values = ["-1", "0", "1e12", "1e-12", "nan", "inf", "true", '"robot"', '"measured"', "[]", "[1, 2]", "[1, 2, 3]"]
+    values += [
+        "{}",
+        "{time=-1}",
+        '"x"',
+        "0.003",
+        "1e400",
+        "[nan, 1]",
+        '"circle"',
+        '"mujoco"',
+        '"samson"',
+        "2.5",
+        "1000",
+    ]
+    rng = random.Random(0)
+    failed = 0
+    for _ in range(1200):
+        overrides = [f"{rng.choice(keys)}={rng.choice(values)}" for _ in range(rng.randint(1, 3))]
+        try:
+            load_config(rng.choice(files), overrides)
+        except ConfigError as exc:
+            failed += 1
+            assert exc.override in overrides and exc.source == "--set", (overrides, exc.one_line())
+            assert "\n" not in exc.one_line()
+    assert failed > 800  # most random values are wrong somewhere

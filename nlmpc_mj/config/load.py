@@ -164,6 +164,9 @@ class Origin:
     def __init__(self, source: str, raw: Mapping[str, Any], overrides: list[str] | None = None) -> None:
         self.source = source
         self.given = set(_dotted_keys(raw))
+        self.derived: dict[str, str] = {}
+        """Keys not given whose default is another key's value or follows from it (controller.dt of a feedback
+        law: plant.timestep)."""
         self.overrides: dict[str, str] = {}
         for item in overrides or []:
             self.overrides[item.partition("=")[0].strip()] = item  # the last one of a key wins
@@ -188,9 +191,24 @@ class Origin:
         first key an override set, else the first key given (in the file), else the first key."""
         keys = list(problems)
         key = next((k for k in keys if self.override_for(k)), None)
+        if key is None:  # a default that follows from an overridden key: that key, with the default named
+            for k in keys:
+                source = self._default_source(k)
+                if source is not None:
+                    return self.error(source, f"{k} defaults to it, and {k} {problems[k]}")
         if key is None:
             key = next((k for k in keys if k in self.given), keys[0])
         return self.error(key, problems[key])
+
+    def _default_source(self, key: str) -> str | None:
+        """The overridden key whose value ``key``'s default follows, through defaults of defaults."""
+        seen = set()
+        while key in self.derived and key not in self.given and key not in seen:
+            seen.add(key)
+            key = self.derived[key]
+            if self.override_for(key):
+                return key
+        return None
 
 
 def _dotted_keys(raw: Mapping[str, Any], prefix: str = "") -> list[str]:
@@ -231,7 +249,12 @@ def _build_config(raw: dict[str, Any], origin: Origin) -> ExperimentConfig:
     controller = _values(ControllerConfig, controller_raw, "controller", source, words)
     plant_raw = _table(raw.pop("plant", {}), "plant", source)
     plant = _build(PlantConfig, plant_raw, "plant", source, **_default_timestep(plant_raw))
-    controller.update(_controller_defaults(controller, plant, "qp_solver" in controller_raw))
+    defaults = _controller_defaults(controller, plant, "qp_solver" in controller_raw)
+    controller.update(defaults)
+    origin.derived["plant.timestep"] = "plant.type"
+    if "dt" in defaults and controller.get("type", _default(ControllerConfig, "type")) not in MPC_TYPES:
+        origin.derived["controller.dt"] = "plant.timestep"
+    origin.derived["controller.control_horizon"] = "controller.prediction_horizon"
     reference = _build_reference(_table(raw.pop("reference", {}), "reference", source), origin)
     cfg = _build(
         ExperimentConfig, raw, "", source, controller=ControllerConfig(**controller), plant=plant, reference=reference
