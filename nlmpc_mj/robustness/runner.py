@@ -308,9 +308,10 @@ def run_tasks(pool: Executor | Any, tasks: list[Task[K]] | deque[Task[K]]) -> Ge
                 key, fn, args = queue.popleft()
                 try:
                     inflight[pool.submit(fn, *args)] = (key, fn, args)
-                except BrokenProcessPool:  # it broke since the last wait
-                    if not local:
-                        raise
+                except BrokenProcessPool as exc:  # it broke since the last wait
+                    if not local:  # a pool of the caller's, which cannot be replaced: no result
+                        yield key, Failure(f"worker failed: BrokenProcessPool: {exc}")
+                        continue
                     queue.appendleft((key, fn, args))
                     broken = True
                     break

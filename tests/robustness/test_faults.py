@@ -134,6 +134,21 @@ def test_a_stop_request_still_ends_a_pool_sweep_after_the_trial_in_hand(sweep, t
     assert len(rows) == 3 and {r["status"] for r in rows} <= {"completed", "failed"}
 
 
+def test_a_process_pool_of_the_callers_own_is_not_retried_but_every_trial_has_its_row(sweep, tmp_path, monkeypatch):
+    """run_sweep cannot replace a ProcessPoolExecutor it did not make: the trials it broke are error rows
+    (rerun by --resume, exit status 3), not an exception."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    monkeypatch.setattr(runner, "run_trial", faults.killing(plan_for(tmp_path, always=[2])))
+    results = tmp_path / "r.csv"
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        rows = run(sweep, pool, results)
+    assert data_lines(results) == 8 and rows[2]["status"] == "error"
+    assert all(r["error"].startswith("worker failed: BrokenProcessPool") for r in rows if r["status"] == "error")
+    assert exit_status(rows) == 3 and completed_indices(results) == {r["index"] for r in rows if r["error"] == ""}
+
+
 def test_a_margin_replicate_that_kills_its_worker_counts_as_failing_and_is_reported(tmp_path, monkeypatch):
     """Replicate 0 of the first search's nominal value (trial 1) kills its worker every time."""
     sweep = load_sweep(margin_sweep(tmp_path, replicates=2, pass_rate=0.5, high=0.5, resolution=0.25))
