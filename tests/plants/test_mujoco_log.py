@@ -81,3 +81,25 @@ def test_an_absurd_push_gives_one_warning_line_counts_in_metrics_and_no_log_file
     kinds = {line.split(" value in ")[1].split()[0] for line in printed if "huge value in" in line}
     assert {f"mjWARN_BAD{k}" for k in kinds} == {k for k in physics if k.startswith("mjWARN_BAD")}
     assert (default / "MUJOCO_LOG.TXT").exists()  # what the capture keeps out of the working folder
+
+
+@pytest.mark.slow
+def test_a_sweeps_workers_keep_mujocos_warnings_off_its_stderr(tmp_path):
+    """Trials run in worker processes, which install the same handler: a sweep of absurd pushes prints its
+    progress and its summary, no MuJoCo warning, and writes no MUJOCO_LOG.TXT."""
+    (tmp_path / "push.toml").write_text(
+        'name = "push"\nbase = "mujoco/fig07_exponential"\n[set]\nduration = 2.0\n[grid]\n'
+        '"plant.mismatch.push" = [{time = 1.0, force = [1e6, 0.0], duration = 0.1}, '
+        "{time = 1.0, force = [-1e6, 0.0], duration = 0.1}]\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-m", "nlmpc_mj.cli", "sweep", "push.toml", "--workers", "1", "--out", "out", "--rrd", "none"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "0 of 2 trials passed" in proc.stdout
+    assert "WARNING" not in proc.stderr and LINESEARCH not in proc.stderr and "MuJoCo" not in proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "push.toml"]
