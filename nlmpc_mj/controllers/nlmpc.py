@@ -92,7 +92,10 @@ class Nlmpc:
             pb = self.problem
             guess = pb.guess(state, self.plan.shifted().T)
             X, U = (np.asarray(v).T for v in pb.unpack(guess, z[: self._layout.n_params]))
-            return False, {"return_status": f"error: {exc}".splitlines()[0]}, np.nan, X, U
+            status = f"error: {exc}".splitlines()[0]
+            if not np.all(np.isfinite(z)):  # the usual cause, which CasADi's message does not name
+                status = "error: non-finite parameters (measured state, previous input, reference or plan)"
+            return False, {"return_status": status}, np.nan, X, U
 
     def _evaluate(self, sample, z: np.ndarray) -> tuple[np.ndarray, dict]:
         """``sample`` at ``z`` and its stats: a CasADi Function through this controller's own buffer for it

@@ -94,6 +94,7 @@ def _options(
             "ipopt.max_iter": max_iter,
             "print_time": False,
             "error_on_fail": False,
+            "show_eval_warnings": False,
         }
     opts = {
         "qpsol": qp_solver,
@@ -106,6 +107,9 @@ def _options(
         "print_status": False,
         "print_time": False,
         "error_on_fail": False,
+        # A NaN or Inf in f, g or a derivative fails the solve (counted by its status); CasADi would also print
+        # a warning line per failed evaluation.
+        "show_eval_warnings": False,
     }
     if hess_lag is not None:
         # The exact Hessian of the unicycle NLP is indefinite; with convexification sqpmethod failed

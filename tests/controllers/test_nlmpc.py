@@ -60,3 +60,24 @@ def test_same_config_and_seed_give_the_same_metrics(paper_config, paper_run):
     b = run_experiment(paper_config("fig11_tracking_exponential")).metrics
     for key in ("integrated_error", "final_state", "settling_time", "solver_failures", "max_abs_input"):
         assert a[key] == b[key]
+
+
+@pytest.mark.parametrize(
+    "overrides", [[], ['controller.qp_solver="qrqp"'], ['controller.solver="ipopt"'], ['controller.solver="rti"']]
+)
+def test_a_non_finite_measurement_fails_the_solve_silently_with_a_status_that_names_it(capfd, overrides):
+    """CasADi's per-evaluation NaN/Inf warnings are off (show_eval_warnings): the failed solve is counted by its
+    status, and nothing is printed."""
+    from nlmpc_mj.controllers import make_controller
+    from nlmpc_mj.references import make_reference
+
+    cfg = load_config("paper/fig07_exponential", overrides)
+    controller = make_controller(cfg, make_reference(cfg.reference, 20.0))
+    capfd.readouterr()
+    for state in ([np.nan, 0.0, 0.0], [np.inf, 0.0, 0.0], [1e300, 0.0, 0.0]):
+        u, record = controller.compute(0.0, np.array(state))
+        assert not record.success and np.all(np.isfinite(u))
+        if not np.isfinite(state[0]) and cfg.controller.solver != "ipopt":
+            assert "non-finite parameters" in record.status
+    out, err = capfd.readouterr()
+    assert (out, err) == ("", "")
