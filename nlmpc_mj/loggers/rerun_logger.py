@@ -110,6 +110,8 @@ class RerunLogger:
         self._path_points = np.zeros((0, 2))
         """The x-y of the plant-rate rows of the flush under way: the path's new points."""
         self._mjcf: MJCFLogger | None = None
+        self._pending: list[Chunk] = []
+        """Chunks built and not yet sent (``_send``)."""
 
     # -- set-up -------------------------------------------------------------------------------
     def begin(self, cfg: ExperimentConfig, reference: Reference, plant: Plant) -> None:
@@ -124,30 +126,31 @@ class RerunLogger:
         self.stride = max(1, round(1.0 / (self.display_rate * plant.timestep)))
         plant.keep_snapshots = True
         rec.send_recording_name(f"{cfg.name} (seed {cfg.seed}, trial {self.trial})")
+        # The rest is built as chunks and sent in one call (each Rust call costs 0.1 ms or more).
         resolved = config_to_dict(cfg)
-        rec.send_property("experiment", rr.AnyValues(name=cfg.name, seed=cfg.seed, trial=self.trial))
-        rec.send_property("config", rr.AnyValues(json=json.dumps(resolved)))
         versions: dict[str, Any] = provenance()
-        rec.send_property("provenance", rr.AnyValues(**versions))  # a None (no git checkout) is left out
-        rec.log("config", rr.TextDocument(_config_markdown(resolved), media_type=rr.MediaType.MARKDOWN), static=True)
+        self._pending += [
+            Chunk.from_property("experiment", rr.AnyValues(name=cfg.name, seed=cfg.seed, trial=self.trial)),
+            Chunk.from_property("config", rr.AnyValues(json=json.dumps(resolved))),
+            Chunk.from_property("provenance", rr.AnyValues(**versions)),  # a None (no git checkout) is left out
+            _row("config", rr.TextDocument(_config_markdown(resolved), media_type=rr.MediaType.MARKDOWN)),
+            *_static_chunks("styles", _log_styles),
+        ]
         self._log_reference(cfg, reference)
-        rec.send_chunks(_static_chunks("styles", _log_styles))
         self._log_bounds(cfg)
-        rec.set_time(TIMELINE, duration=0.0)
         start = plant.pose()
-        rec.log(
-            "xy/start",
-            rr.Points3D([_lift(start[:2])], radii=0.012, colors=[60, 200, 90], labels=["start"]),
-            static=True,
+        self._pending.append(
+            _row("xy/start", rr.Points3D([_lift(start[:2])], radii=0.012, colors=[60, 200, 90], labels=["start"]))
         )
         self._path_last = np.asarray(start[:2], dtype=float)
         model = plant.model
         if model is not None:
             self._mjcf = mjcf = _model_logger()(model, entity_path_prefix="robot3d")
-            rec.send_chunks(_static_chunks(f"model {_model_digest(model)}", lambda r: mjcf.log_model(recording=r)))
+            self._pending += _static_chunks(f"model {_model_digest(model)}", lambda r: mjcf.log_model(recording=r))
             self._bodies = mjcf.body_paths()
-            mjcf.pose(plant, self._bodies, rec)  # the bodies at t = 0: the run's start, not the model's reset pose
-            rec.log(FOLLOW, rr.Transform3D(translation=_lift(start[:2])))
+            self._pending += mjcf.pose(plant, self._bodies)  # at t = 0: the run's start, not the model's reset pose
+            self._pending.append(_row(FOLLOW, rr.Transform3D(translation=_lift(start[:2])), t=0.0))
+        self._send_pending()
 
     def _stream(self) -> rr.RecordingStream:
         """The recording ``begin`` opened."""
@@ -156,42 +159,32 @@ class RerunLogger:
         return self.rec
 
     def _log_reference(self, cfg: ExperimentConfig, reference: Reference) -> None:
-        rec = self._stream()
         if isinstance(reference, Setpoint):
             x, y, th = reference.pose
-            rec.log(
-                "xy/reference",
-                rr.Points3D([[x, y, 0.0]], radii=0.012, colors=[230, 70, 70], labels=["setpoint"]),
-                static=True,
+            self._pending.append(
+                _row("xy/reference", rr.Points3D([[x, y, 0.0]], radii=0.012, colors=[230, 70, 70], labels=["setpoint"]))
             )
-            rec.log(
-                "xy/reference_heading",
-                rr.Arrows3D(
-                    origins=[[x, y, 0.0]],
-                    vectors=[[0.1 * np.cos(th), 0.1 * np.sin(th), 0]],
-                    colors=[230, 70, 70],
-                    radii=0.004,
-                ),
-                static=True,
+            heading = rr.Arrows3D(
+                origins=[[x, y, 0.0]],
+                vectors=[[0.1 * np.cos(th), 0.1 * np.sin(th), 0]],
+                colors=[230, 70, 70],
+                radii=0.004,
             )
+            self._pending.append(_row("xy/reference_heading", heading))
             return
         t = np.linspace(0.0, cfg.duration, max(200, int(cfg.duration * 50)))
-        rec.log(
-            "xy/reference",
-            rr.LineStrips3D(
-                [_lift(reference.state(t)[:, :2])], colors=[230, 70, 70], radii=0.003, labels=["reference"]
-            ),
-            static=True,
+        path = rr.LineStrips3D(
+            [_lift(reference.state(t)[:, :2])], colors=[230, 70, 70], radii=0.003, labels=["reference"]
         )
+        self._pending.append(_row("xy/reference", path))
 
     def _log_bounds(self, cfg: ExperimentConfig) -> None:
         """Input bounds as two-point series from t = 0 to the end, drawn as horizontal lines."""
         ends = rr.TimeColumn(TIMELINE, duration=[0.0, cfg.duration])
         ctrl = cfg.controller
-        rec = self._stream()
         for name, (lo, hi) in (("u", ctrl.u_bounds), ("w", ctrl.w_bounds)):
             for side, value in (("lower", lo), ("upper", hi)):  # their style: _log_styles
-                rec.send_columns(
+                self._send(
                     f"timeseries/input/{name}/bound_{side}",
                     indexes=[ends],
                     columns=rr.Scalars.columns(scalars=[value, value]),
@@ -230,7 +223,7 @@ class RerunLogger:
         cat = {"t": times[index], "pose": poses[index], **{k: v[: len(index)] for k, v in snap.items()}}
         cat.update(self._plant.telemetry({k: v for k, v in cat.items() if k not in ("t", "pose")}))
         col = [rr.TimeColumn(TIMELINE, duration=cat["t"])]
-        send = self._stream().send_columns
+        send = self._send
         p = cat["pose"]
         heading = 0.1 * np.column_stack([np.cos(p[:, 2]), np.sin(p[:, 2]), np.zeros(len(p))])
         send("xy/robot", indexes=col, columns=rr.Arrows3D.columns(origins=_lift(p[:, :2], 0.003), vectors=heading))
@@ -272,22 +265,22 @@ class RerunLogger:
     def end(self, metrics: Metrics) -> None:
         if self.rec is None:
             return
-        self._flush_control()
         summary = {k: v for k, v in metrics.items() if k != "config"}
-        self.rec.log(
-            "metrics", rr.TextDocument(_metrics_markdown(summary), media_type=rr.MediaType.MARKDOWN), static=True
-        )
         error = metrics.get("integrated_error")
-        self.rec.send_property(
-            "outcome",
-            rr.AnyValues(status=str(metrics.get("status")), integrated_error=np.nan if error is None else float(error)),
+        outcome = rr.AnyValues(
+            status=str(metrics.get("status")), integrated_error=np.nan if error is None else float(error)
         )
+        self._pending += [
+            _row("metrics", rr.TextDocument(_metrics_markdown(summary), media_type=rr.MediaType.MARKDOWN)),
+            Chunk.from_property("outcome", outcome),
+        ]
+        self._flush_control()  # sends those with the rest
         self.rec.disconnect()  # flushes everything logged, then closes the file or connection
 
     def _flush_control(self) -> None:
         """Send everything buffered: control-rate series and predictions, plant-rate rows, the path."""
         steps, self._steps = self._steps, []
-        send = self._stream().send_columns
+        send = self._send
         if steps:
             col = [rr.TimeColumn(TIMELINE, duration=[s[0] for s in steps])]
             pose = np.array([s[1] for s in steps], dtype=float)
@@ -307,10 +300,20 @@ class RerunLogger:
         self._path_points = np.zeros((0, 2))
         rows = self._flush_plant()
         self._flush_path(rows)
+        self._send_pending()
+
+    def _send(self, entity: str, indexes: list[rr.TimeColumn], columns: Any) -> None:
+        """Like send_columns, but the chunk waits in ``_pending`` for ``_send_pending``: one call per flush."""
+        self._pending.append(Chunk.from_columns(entity if entity.startswith("/") else f"/{entity}", indexes, columns))
+
+    def _send_pending(self) -> None:
+        if self._pending:
+            self._stream().send_chunks(self._pending)
+            self._pending = []
 
     def _send_solves(self, solved: list[tuple[float, SolveRecord]]) -> None:
         """Solver series and predictions (blue, or orange where the solve failed), one row per solve."""
-        send = self._stream().send_columns
+        send = self._send
         col = [rr.TimeColumn(TIMELINE, duration=[t for t, _ in solved])]
         stats = [[1e3 * r.solve_time, float(r.iterations), r.cost] for _, r in solved]
         send("timeseries/solver", indexes=col, columns=rr.Scalars.columns(scalars=np.array(stats, dtype=float)))
@@ -343,9 +346,7 @@ class RerunLogger:
         pieces = [points[a:b] for a, b in zip(starts, ends, strict=True)]
         strips = _strips(np.concatenate(pieces), [len(piece) for piece in pieces])
         col = [rr.TimeColumn(TIMELINE, duration=[t for t, _ in ends_at])]
-        self._stream().send_columns(
-            "xy/path", indexes=col, columns=rr.LineStrips3D.columns(strips=strips).partition([1] * len(pieces))
-        )
+        self._send("xy/path", indexes=col, columns=rr.LineStrips3D.columns(strips=strips).partition([1] * len(pieces)))
         self._path_last = points[ends[-1] - 1, :2]
 
 
@@ -541,16 +542,26 @@ def _model_logger() -> type[MJCFLogger]:
             names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(self.model.nbody)]
             return [self.paths.body_path(name or f"body_{i}") for i, name in enumerate(names)]
 
-        def pose(self, plant: Plant, paths: list[str], recording: rr.RecordingStream) -> None:
-            """log_data's transforms, of the plant's MjData (its start)."""
+        def pose(self, plant: Plant, paths: list[str]) -> list[Chunk]:
+            """log_data's transforms at t = 0, of the plant's MjData (its start), as chunks."""
             data = getattr(plant, "data", None)
             if data is None:
                 data = mujoco.MjData(self.model)
                 mujoco.mj_forward(self.model, data)
-            for path, pos, quat in zip(paths, data.xpos, data.xquat, strict=True):
-                recording.log(path, rr.Transform3D(translation=pos, quaternion=quat[[1, 2, 3, 0]]))
+            return [
+                _row(path, rr.Transform3D(translation=pos, quaternion=quat[[1, 2, 3, 0]]), t=0.0)
+                for path, pos, quat in zip(paths, data.xpos, data.xquat, strict=True)
+            ]
 
     return ModelLogger
+
+
+def _row(entity: str, archetype: rr.AsComponents, t: float | None = None) -> Chunk:
+    """One row of ``archetype`` at ``entity`` as a chunk: static, or at sim_time ``t``."""
+    batches = archetype.as_component_batches()
+    columns = [rr.ComponentColumn(b.component_descriptor(), b, lengths=[len(b.as_arrow_array())]) for b in batches]
+    indexes = [] if t is None else [rr.TimeColumn(TIMELINE, duration=[t])]
+    return Chunk.from_columns(entity if entity.startswith("/") else f"/{entity}", indexes, columns)
 
 
 def _strips(points: np.ndarray, lengths: list[int]) -> pa.Array:
