@@ -20,7 +20,7 @@ from nlmpc_mj.controllers.base import SolveRecord
 from nlmpc_mj.controllers.dynamics import exact_step
 from nlmpc_mj.controllers.nlp import NU, NX, sqrt_psd
 from nlmpc_mj.controllers.plan import PlanBuffer
-from nlmpc_mj.controllers.solvers import succeeded
+from nlmpc_mj.controllers.solvers import qp_status, succeeded
 from nlmpc_mj.references import Reference
 
 QP_MAX_ITER = 2000
@@ -156,7 +156,7 @@ class LinearisedMpc:
         self.u_prev = u
         record = SolveRecord(
             success=ok,
-            status=str(stats.get("return_status", "unknown")),
+            status=qp_status(stats),
             iterations=int(stats.get("iter_count", stats.get("n_iter", 0)) or 0),
             solve_time=elapsed,
             cost=cost,

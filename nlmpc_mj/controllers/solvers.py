@@ -119,6 +119,16 @@ def _options(
     return opts
 
 
+DAQP_EXIT = {"-1": "infeasible", "-2": "cycling", "-3": "unbounded", "-4": "iteration limit"}
+"""daqp's failure exit flags (its constants.h), which CasADi reports as the bare number."""
+
+
+def qp_status(stats: dict) -> str:
+    """A QP solve's return status, daqp's exit flag named: ``daqp: infeasible (-1)``."""
+    status = str(stats.get("return_status", "unknown"))
+    return f"daqp: {DAQP_EXIT[status]} ({status})" if status in DAQP_EXIT else status
+
+
 # sqpmethod stops with this status when a warm start is already optimal and the step is below
 # min_step_size, before it re-checks the multipliers; the point is then usable if it is feasible.
 STALLED = "Search_Direction_Becomes_Too_Small"

@@ -95,3 +95,21 @@ def test_lateral_bound_is_imposed_linearised_at_the_previous_input(paper_run, pa
         previous = record.predicted_inputs[0]
     C = np.array(bounded.control.command)
     assert np.abs(C[:, 0] * C[:, 1]).max() < np.abs(np.prod(np.array(free.control.command), axis=1)).max() / 4
+
+
+def test_a_failed_daqp_solve_names_daqps_exit_flag():
+    """CasADi reports daqp's exit flag as a bare number ("-1"): the solve record names it."""
+    from nlmpc_mj import load_config, run_experiment
+
+    cfg = load_config(
+        "paper/fig09_exponential_terminal_constraint",
+        [
+            "controller.prediction_horizon=3",
+            "controller.control_horizon=3",
+            "duration=2.0",
+            'controller.type="linearised"',
+            'controller.qp_solver="daqp"',
+        ],
+    )
+    solver = run_experiment(cfg).metrics["warnings"]["solver"]
+    assert "daqp: infeasible (-1)" in solver and "-1" not in solver
