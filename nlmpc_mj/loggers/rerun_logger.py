@@ -282,7 +282,7 @@ class RerunLogger:
         steps, self._steps = self._steps, []
         send = self._send
         if steps:
-            col = [rr.TimeColumn(TIMELINE, duration=[s[0] for s in steps])]
+            col = [rr.TimeColumn(TIMELINE, duration=np.array([s[0] for s in steps], dtype=float))]
             pose = np.array([s[1] for s in steps], dtype=float)
             command = np.array([s[2] for s in steps], dtype=float)
             ref = np.array([s[3] for s in steps], dtype=float)
@@ -314,7 +314,7 @@ class RerunLogger:
     def _send_solves(self, solved: list[tuple[float, SolveRecord]]) -> None:
         """Solver series and predictions (blue, or orange where the solve failed), one row per solve."""
         send = self._send
-        col = [rr.TimeColumn(TIMELINE, duration=[t for t, _ in solved])]
+        col = [rr.TimeColumn(TIMELINE, duration=np.array([t for t, _ in solved], dtype=float))]
         stats = [[1e3 * r.solve_time, float(r.iterations), r.cost] for _, r in solved]
         send("timeseries/solver", indexes=col, columns=rr.Scalars.columns(scalars=np.array(stats, dtype=float)))
         strips = [_lift(r.predicted_states[:, :2], 0.002) for _, r in solved]
@@ -345,7 +345,7 @@ class RerunLogger:
         starts = [0] + [n - 1 for n in ends[:-1]]
         pieces = [points[a:b] for a, b in zip(starts, ends, strict=True)]
         strips = _strips(np.concatenate(pieces), [len(piece) for piece in pieces])
-        col = [rr.TimeColumn(TIMELINE, duration=[t for t, _ in ends_at])]
+        col = [rr.TimeColumn(TIMELINE, duration=np.array([t for t, _ in ends_at], dtype=float))]
         self._send("xy/path", indexes=col, columns=rr.LineStrips3D.columns(strips=strips).partition([1] * len(pieces)))
         self._path_last = points[ends[-1] - 1, :2]
 
