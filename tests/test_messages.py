@@ -131,7 +131,7 @@ def test_the_same_file_is_valid_without_the_override():
     [
         ("duration = 1e12\n", "duration", "must be <= 100000 s"),
         ("[plant]\ntimestep = 1e-9\n", "plant.timestep", "must be >= 1e-07 s"),  # the key the file gives
-        ("duration = 10.3\n", "duration", "whole number of samples of 0.2 s"),
+        ("duration = 10.3\n", "duration", "whole number of samples of controller.dt (0.2 s)"),
         ("[controller]\nprediction_horizon = 3\ncontrol_horizon = 5\n", "controller.control_horizon", "<= predict"),
     ],
 )

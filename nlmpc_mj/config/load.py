@@ -558,7 +558,7 @@ def _check_duration(cfg: ExperimentConfig, origin: Origin) -> None:
     if duration < dt:
         raise origin.blame(
             {
-                "duration": f"must be at least one sample ({dt} s), got {duration}",
+                "duration": f"must be at least one sample of controller.dt ({dt} s), got {duration}",
                 "controller.dt": f"must be <= duration ({duration} s), got {dt}",
             }
         )
@@ -566,7 +566,7 @@ def _check_duration(cfg: ExperimentConfig, origin: Origin) -> None:
     if abs(samples - round(samples)) > 1e-9 * samples:
         raise origin.blame(
             {
-                "duration": f"must be a whole number of samples of {dt} s, got {duration}",
+                "duration": f"must be a whole number of samples of controller.dt ({dt} s), got {duration}",
                 "controller.dt": f"must divide duration ({duration} s) into whole samples, got {dt}",
             }
         )
