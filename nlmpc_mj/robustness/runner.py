@@ -168,7 +168,8 @@ def executor(workers: int, cluster: str | None = None, timeout: float = 10.0) ->
         except (OSError, TimeoutError) as exc:
             raise OutputError(f"cannot reach the Dask cluster at {cluster} within {timeout:g} s: {exc}") from None
         try:
-            yield client.get_executor()
+            # pure=False: a trial submitted again (a resume in the same process) runs again, not its old outcome
+            yield client.get_executor(pure=False)
         finally:
             client.close()
         return
