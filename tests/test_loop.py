@@ -72,7 +72,7 @@ def test_a_failed_buffered_evaluation_raises_like_a_plain_call_and_the_next_one_
         call(bad)
     np.testing.assert_array_equal(call(z), controller._sample(z).full().ravel())
     _, record = controller.compute(0.0, np.array([np.inf, 0.5, 1.0]))
-    assert not record.success and "error: Error in Function::call for 'nlmpc_sample'" in record.status
+    assert not record.success and "error: non-finite parameters" in record.status  # CasADi's "return code 1"
 
 
 @pytest.mark.parametrize("overrides", [[], ['controller.solver="ipopt"'], ["controller.qp_retry=false"]])
