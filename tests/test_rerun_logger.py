@@ -275,6 +275,39 @@ def test_the_3d_robot_starts_at_the_initial_state_and_the_follow_frame_tracks_it
         np.testing.assert_allclose(np.ravel(v), [*bodies[round(t, 9)], 0.0], atol=1e-6)
 
 
+def _contents(path: Path) -> dict[str, tuple]:
+    """Per entity: its component columns, rows, static chunks and timelines; and the blueprint's size."""
+    out: dict[str, list] = defaultdict(lambda: [set(), 0, 0, set()])
+    reader = rerun.chunk.RrdReader(path)
+    for chunk in reader.store().stream():
+        entry = out[chunk.entity_path]
+        entry[0] |= {n for n in chunk.to_record_batch().schema.names if ":" in n}
+        entry[1] += chunk.num_rows
+        entry[2] += int(chunk.is_static)
+        entry[3] |= set(chunk.timeline_names) - {"log_time", "log_tick"}
+    (blueprint,) = reader.blueprints()
+    contents = {k: (frozenset(v[0]), v[1], v[2] > 0, frozenset(v[3])) for k, v in out.items()}
+    contents["blueprint chunks"] = (len(list(reader.stream(store=blueprint))),)
+    return contents
+
+
+def test_the_first_and_the_later_recordings_in_a_process_hold_the_same(tmp_path, monkeypatch):
+    """The first recording of a process logs its styles, model geometry and blueprint directly; the second
+    makes them once as chunks, which later ones reuse. All three hold the same entities, components and rows,
+    and a default blueprint."""
+    from nlmpc_mj.loggers import rerun_logger
+
+    monkeypatch.setattr(rerun_logger, "_STATIC", {})
+    monkeypatch.setattr(rerun_logger, "_BLUEPRINTS", {})
+    cfg = load_config(MUJOCO / "fig07_exponential.toml", ["duration=1.0"])
+    paths = [tmp_path / f"run{i}.rrd" for i in range(3)]
+    for path in paths:
+        run_experiment(cfg, RerunLogger(Sink(save=path)))
+    first, second, third = (_contents(p) for p in paths)
+    assert first["/robot3d/visual_geometries/world/floor"][0] and first["/timeseries/wheels"][1] > 0
+    assert first == second == third
+
+
 def test_recording_id_and_properties_name_experiment_seed_and_trial(recorded):
     out, result = recorded
     data = read(out / "recording.rrd")

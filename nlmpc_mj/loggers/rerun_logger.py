@@ -134,7 +134,7 @@ class RerunLogger:
             Chunk.from_property("config", rr.AnyValues(json=json.dumps(resolved))),
             Chunk.from_property("provenance", rr.AnyValues(**versions)),  # a None (no git checkout) is left out
             _row("config", rr.TextDocument(_config_markdown(resolved), media_type=rr.MediaType.MARKDOWN)),
-            *_static_chunks("styles", _log_styles),
+            *self._static("styles", _log_styles),
         ]
         self._log_reference(cfg, reference)
         self._log_bounds(cfg)
@@ -146,11 +146,21 @@ class RerunLogger:
         model = plant.model
         if model is not None:
             self._mjcf = mjcf = _model_logger()(model, entity_path_prefix="robot3d")
-            self._pending += _static_chunks(f"model {_model_digest(model)}", lambda r: mjcf.log_model(recording=r))
+            self._pending += self._static(f"model {_model_digest(model)}", lambda r: mjcf.log_model(recording=r))
             self._bodies = mjcf.body_paths()
             self._pending += mjcf.pose(plant, self._bodies)  # at t = 0: the run's start, not the model's reset pose
             self._pending.append(_row(FOLLOW, rr.Transform3D(translation=_lift(start[:2])), t=0.0))
         self._send_pending()
+
+    def _static(self, key: str, log: Callable[[rr.RecordingStream], None]) -> list[Chunk]:
+        """What ``log`` logs (static, or at t = 0): its cached chunks (``_static_chunks``), or, the first time
+        in a process, logged into this recording directly (and nothing returned)."""
+        chunks = _static_chunks(key, log)
+        if chunks is None:
+            rec = self._stream()
+            rec.set_time(TIMELINE, duration=0.0)
+            log(rec)
+        return chunks or []
 
     def _stream(self) -> rr.RecordingStream:
         """The recording ``begin`` opened."""
@@ -454,13 +464,17 @@ def _log_styles(rec: rr.RecordingStream) -> None:
 
 def _save(rec: rr.RecordingStream, path: Path, cfg: ExperimentConfig, reference: Reference) -> None:
     """``rec.save(path, default_blueprint=blueprint(cfg, reference))``, with the blueprint made once per layout
-    in a process and sent as chunks (building it logs about 60 blueprint entries, 4-8 ms). Through rerun's
-    bindings: where another rerun version lacks them, the public call."""
+    in a process from its second use on and sent as chunks (building it logs about 60 blueprint entries,
+    4-8 ms). Through rerun's bindings: where another rerun version lacks them, the public call."""
+    key = _layout(cfg, reference)
+    if key not in _BLUEPRINTS:  # the first run of this layout: the public call, and nothing kept
+        _BLUEPRINTS[key] = None
+        rec.save(path, default_blueprint=blueprint(cfg, reference))
+        return
     try:
         import rerun_bindings
 
-        key = _layout(cfg, reference)
-        chunks = _BLUEPRINTS.get(key)
+        chunks = _BLUEPRINTS[key]
         if chunks is None:
             from rerun.blueprint.api import create_in_memory_blueprint
 
@@ -485,18 +499,23 @@ def _save(rec: rr.RecordingStream, path: Path, cfg: ExperimentConfig, reference:
     rerun_bindings.save(path=str(path), default_blueprint=storage, recording=rec.to_native())
 
 
-_BLUEPRINTS: dict[tuple, list[Chunk]] = {}
-"""The default blueprint's chunks per layout (``_layout``), per process."""
+_BLUEPRINTS: dict[tuple, list[Chunk] | None] = {}
+"""The default blueprint's chunks per layout (``_layout``), per process (None: used once, not made yet)."""
 
-_STATIC: dict[str, list[Chunk]] = {}
-"""Static content that does not change between runs (styles, a model's geometry), as chunks, per process."""
+_STATIC: dict[str, list[Chunk] | None] = {}
+"""Static content that does not change between runs (styles, a model's geometry), as chunks, per process
+(None: used once, not made yet)."""
 
 
-def _static_chunks(key: str, log: Callable[[rr.RecordingStream], None]) -> list[Chunk]:
-    """The chunks ``log`` writes (static, or at t = 0), made once per ``key`` in a process and sent whole to
+def _static_chunks(key: str, log: Callable[[rr.RecordingStream], None]) -> list[Chunk] | None:
+    """The chunks ``log`` writes (static, or at t = 0), made once per ``key`` in a process, on its second use
+    (making them costs a temporary recording: a single run in a process does not pay it), and sent whole to
     each recording: one call, instead of about 80 log calls of about 0.1 ms each per run. (Their log_time is
-    when they were made.)"""
-    chunks = _STATIC.get(key)
+    when they were made.) None on the first use: log directly."""
+    if key not in _STATIC:
+        _STATIC[key] = None
+        return None
+    chunks = _STATIC[key]
     if chunks is None:
         with tempfile.TemporaryDirectory(prefix="nlmpc-mj-rrd-") as tmp:
             path = Path(tmp) / "static.rrd"
