@@ -158,7 +158,14 @@ def _sweep(args: argparse.Namespace) -> int:
 
     from nlmpc_mj.outputs.files import prepare_output_dir, write_atomic
     from nlmpc_mj.robustness.report import figures, summary_markdown
-    from nlmpc_mj.robustness.runner import completed_indices, executor, read_results, run_sweep
+    from nlmpc_mj.robustness.runner import (
+        completed_indices,
+        executor,
+        exit_message,
+        exit_status,
+        read_results,
+        run_sweep,
+    )
     from nlmpc_mj.robustness.spec import load_sweep, trials
 
     sweep = load_sweep(args.sweep)
@@ -198,12 +205,22 @@ def _sweep(args: argparse.Namespace) -> int:
         write_atomic(out / name, png)
     passed = sum(1 for r in rows if r.get("passed") is True)
     print(f"{sweep.name}: {passed} of {len(rows)} trials passed; wrote {out}/results.csv and summary.md")
-    return 0
+    status = exit_status(rows)  # 3 if some trial crashed its worker or raised: --resume reruns those
+    if status:
+        print(exit_message(rows), file=sys.stderr)
+    return status
 
 
 def _margin(args: argparse.Namespace) -> int:
     from nlmpc_mj.outputs.files import prepare_output_dir, write_atomic
-    from nlmpc_mj.robustness.margin import margins_figure, margins_json, margins_markdown, run_margins
+    from nlmpc_mj.robustness.margin import (
+        exit_message,
+        exit_status,
+        margins_figure,
+        margins_json,
+        margins_markdown,
+        run_margins,
+    )
     from nlmpc_mj.robustness.runner import executor
     from nlmpc_mj.robustness.spec import load_sweep
 
@@ -220,7 +237,10 @@ def _margin(args: argparse.Namespace) -> int:
     write_atomic(out / "margins.json", margins_json(margins))
     trials = sum(m.trials for m in margins)
     print(f"{sweep.name}: {len(margins)} searches, {trials} trials; wrote {out}/margins.md and margins.json")
-    return 0
+    status = exit_status(margins)  # 3 if some replicate crashed its worker or raised (counted as failing)
+    if status:
+        print(exit_message(margins), file=sys.stderr)
+    return status
 
 
 def _fidelity(args: argparse.Namespace) -> int:
