@@ -436,12 +436,16 @@ def _check_keys(sweep: Sweep) -> None:
     probes += [(f"margin.{k}", dict.fromkeys(linked(k), m.high)) for k, m in sweep.margin.items()]
     for where, overrides in probes:
         raw = _deepcopy(base_raw)
+        items = [f"{key}={toml_literal(value)}" for key, value in {**sweep.common, **overrides}.items()]
+        own = [f"{key}={toml_literal(value)}" for key, value in overrides.items()]
         try:
-            for key, value in {**sweep.common, **overrides}.items():
-                apply_override(raw, f"{key}={toml_literal(value)}")
-            config_from_dict(raw, str(sweep.base))
+            for item in items:
+                apply_override(raw, item)
+            config_from_dict(raw, str(sweep.base), own)  # errors blame the probe's own keys first, as --set's
         except ConfigError as exc:
-            raise ConfigError(source, where, f"{exc.key}: {exc.problem}" if exc.key else exc.problem) from None
+            swept = where.split(".", 1)[-1] if where.startswith(("grid.", "montecarlo.keys.", "margin.")) else None
+            detail = exc.key if exc.key and exc.key not in (swept, *linked(swept or "")) else ""
+            raise ConfigError(source, where, f"{detail}: {exc.problem}" if detail else exc.problem) from None
 
 
 def _check_overlaps(sweep: Sweep) -> None:

@@ -215,3 +215,30 @@ def test_cli_rejects_bad_replicates_and_pass_rate_before_any_trial(tmp_path, com
         )
         assert proc.returncode == 2 and proc.stderr.startswith(f"error: {bad}: {key}: "), proc.stderr
         assert len(proc.stderr.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "line"),
+    [
+        (  # the swept key is the one that is wrong, and it is named once
+            '"plant.mismatch.sensor_noise_std" = [[0.0, 0.0, 0.0], [0.01, 0.01, 0.02]]',
+            '"controller.dt" = [0.3]',
+            "grid.controller.dt: must divide duration (2.0 s) into whole samples, got 0.3",
+        ),
+        (
+            '"plant.mismatch.sensor_noise_std" = [[0.0, 0.0, 0.0], [0.01, 0.01, 0.02]]',
+            '"plant.mismatch.chassis_mass_scale" = [-1.0]',
+            "grid.plant.mismatch.chassis_mass_scale: must be > 0, got -1.0",
+        ),
+        (  # a key set in [set] is blamed, not the control horizon the base file gives
+            "set = { duration = 2.0 }",
+            'set = { duration = 2.0, "controller.prediction_horizon" = 2 }',
+            "set: controller.prediction_horizon: must be >= control_horizon (10), got 2",
+        ),
+    ],
+)
+def test_a_sweeps_bad_value_names_the_key_it_set_not_a_derived_one(tmp_path, old, new, line):
+    assert old in SWEEP
+    with pytest.raises(ConfigError) as info:
+        load_sweep(write(tmp_path, SWEEP.replace(old, new)))
+    assert info.value.one_line().endswith(line), info.value.one_line()
