@@ -165,6 +165,7 @@ def _sweep(args: argparse.Namespace) -> int:
         exit_status,
         read_results,
         run_sweep,
+        warnings_message,
     )
     from nlmpc_mj.robustness.spec import load_sweep, trials
 
@@ -205,6 +206,9 @@ def _sweep(args: argparse.Namespace) -> int:
         write_atomic(out / name, png)
     passed = sum(1 for r in rows if r.get("passed") is True)
     print(f"{sweep.name}: {passed} of {len(rows)} trials passed; wrote {out}/results.csv and summary.md")
+    line = warnings_message(rows)
+    if line is not None:  # the trials' solver and MuJoCo warnings, counted: one line for the sweep
+        print(line, file=sys.stderr)
     status = exit_status(rows)  # 3 if some trial crashed its worker or raised: --resume reruns those
     if status:
         print(exit_message(rows), file=sys.stderr)

@@ -60,6 +60,8 @@ METRIC_COLUMNS = [
     "physics_time",
     "solver_time",
     "other_time",
+    "solver_warnings",
+    "physics_warnings",
 ]
 SINGLE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 P = ParamSpec("P")
@@ -118,6 +120,7 @@ def _flatten(m: Mapping[str, Any]) -> dict[str, Any]:
     slip = m.get("wheel_slip") or {}
     rms = m.get("command_tracking_rms") or [None, None]
     split = m.get("time_split") or {}
+    warnings = m.get("warnings") or {}
     return {
         "status": m["status"],
         "failure_reason": m["failure_reason"] or "",
@@ -145,6 +148,8 @@ def _flatten(m: Mapping[str, Any]) -> dict[str, Any]:
         "physics_time": split.get("physics"),
         "solver_time": split.get("solver"),
         "other_time": split.get("other"),
+        "solver_warnings": sum(warnings.get("solver", {}).values()),
+        "physics_warnings": sum(warnings.get("physics", {}).values()),
     }
 
 
@@ -545,6 +550,23 @@ def _prepare_append(results: Path, header: list[str]) -> bool:
     if size < results.stat().st_size:
         os.truncate(results, size)
     return False
+
+
+def warnings_message(rows: list[dict[str, Any]]) -> str | None:
+    """The sweep's one stderr line of solver and MuJoCo warnings, summed over its trials; None without any."""
+    counts = {kind: [_count(r.get(f"{kind}_warnings")) for r in rows] for kind in ("solver", "physics")}
+    if not any(sum(c) for c in counts.values()):
+        return None
+    parts = [
+        f"{sum(c)} {'MuJoCo' if kind == 'physics' else kind} warnings in {sum(1 for n in c if n)} trials"
+        for kind, c in counts.items()
+        if sum(c)
+    ]
+    return f"warning: {', '.join(parts)}; counts per trial in results.csv (solver_warnings, physics_warnings)"
+
+
+def _count(value: Any) -> int:
+    return int(value) if isinstance(value, int | float) and not isinstance(value, bool) and value == value else 0
 
 
 def exit_status(rows: list[dict[str, Any]]) -> int:

@@ -1,6 +1,7 @@
 """MuJoCo's warnings: counted into metrics.json, one summary line on stderr, no MUJOCO_LOG.TXT; the counts are
 those MuJoCo itself prints when its default handler is left in place."""
 
+import csv
 import json
 import subprocess
 import sys
@@ -101,5 +102,14 @@ def test_a_sweeps_workers_keep_mujocos_warnings_off_its_stderr(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     assert "0 of 2 trials passed" in proc.stdout
-    assert "WARNING" not in proc.stderr and LINESEARCH not in proc.stderr and "MuJoCo" not in proc.stderr
+    assert "WARNING" not in proc.stderr and LINESEARCH not in proc.stderr
+    # One line for the whole sweep, its total the sum of the per-trial counts in results.csv.
+    rows = list(csv.DictReader((tmp_path / "out" / "results.csv").open()))
+    total = sum(int(r["physics_warnings"]) for r in rows)
+    assert total > 0 and all(int(r["physics_warnings"]) > 0 for r in rows)
+    warned = [line for line in proc.stderr.splitlines() if "warning" in line.lower()]
+    assert warned == [
+        f"warning: {total} MuJoCo warnings in 2 trials; counts per trial in results.csv "
+        "(solver_warnings, physics_warnings)"
+    ]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "push.toml"]
