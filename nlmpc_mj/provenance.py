@@ -28,8 +28,9 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 """The folder of the nlmpc_mj package this process imported."""
 
 
-def provenance() -> dict[str, str | bool | None]:
-    """What produced this process's results (a new dict each call; computed once per process).
+def provenance(refresh: bool = False) -> dict[str, str | bool | None]:
+    """What produced this process's results (a new dict each call; computed once per process, or again with
+    ``refresh``: the checkout's commit and dirty flag can change while a long process runs).
 
     Keys: ``nlmpc_mj``, ``mujoco``, ``casadi``, ``numpy``, ``rerun_sdk`` (installed versions, from
     importlib.metadata; None where one is not installed), ``git_commit`` (the full hash of HEAD of the git
@@ -37,6 +38,8 @@ def provenance() -> dict[str, str | bool | None]:
     do not count), both None where the package is not in a checkout (an installed wheel) or there is no
     ``git`` binary, ``python`` (the version, e.g. ``3.11.9``) and ``platform`` (``platform.platform()``).
     """
+    if refresh:
+        _provenance.cache_clear()
     return dict(_provenance())
 
 
@@ -63,8 +66,9 @@ def version() -> str:
 
 
 def summary_line(p: dict[str, str | bool | None] | None = None) -> str:
-    """The provenance as one markdown line (summary.md)."""
-    p = provenance() if p is None else p
+    """The provenance as one markdown line (summary.md); by default as it is now (``refresh``: a summary is
+    written once, at the end of a sweep that may have run for hours)."""
+    p = provenance(refresh=True) if p is None else p
     parts = [f"{dist} {p.get(key) or 'not installed'}" for key, dist in DISTRIBUTIONS.items()]
     if p.get("git_commit"):
         parts.append(

@@ -97,3 +97,17 @@ def test_version_line_for_the_cli():
     assert f"Python {platform.python_version()}" in line
     if p["git_commit"]:
         assert f"git {str(p['git_commit'])[:7]}" in line
+
+
+def test_refresh_recomputes_and_summaries_use_it(monkeypatch):
+    """The cached entry stays until refreshed; summary.md's line is always as the checkout is now."""
+    before = prov.provenance()
+    monkeypatch.setattr(prov, "_git", lambda package_dir: ("f" * 40, False))
+    assert prov.provenance() == before  # cached
+    assert "git commit `" + "f" * 40 + "`" in prov.summary_line()
+    assert prov.provenance()["git_commit"] == "f" * 40  # the refreshed entry is now the cached one
+    monkeypatch.undo()
+    again = prov.provenance(refresh=True)
+    assert again["git_commit"] != "f" * 40 and {k: again[k] for k in prov.DISTRIBUTIONS} == {
+        k: before[k] for k in prov.DISTRIBUTIONS
+    }

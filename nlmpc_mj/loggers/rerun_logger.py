@@ -14,6 +14,12 @@ Layout of the recording (timeline ``sim_time``):
 - ``events``: solver failures, physics failures and interruptions as text-log entries.
 - ``config``: the resolved config (TOML-like JSON) as a text document, and the recording's properties
   (experiment, config, provenance: nlmpc_mj.provenance, outcome).
+
+Cost (benchmarks/logging_overhead.py): each Rust call costs 0.1 ms or more, so a control step and an
+interval only keep references; a flush (every FLUSH_EVERY steps and at the end) converts them in bulk and
+sends one chunk per entity in a single send_chunks call, as ``begin`` does with its properties and
+documents. The styles, a model's geometry and the default blueprint do not change between runs: from their
+second use in a process they are sent as chunks made once.
 """
 
 from __future__ import annotations
@@ -493,10 +499,9 @@ def _save(rec: rr.RecordingStream, path: Path, cfg: ExperimentConfig, reference:
         )
         stream.send_chunks(chunks)
         storage = stream.memory_recording().storage
-    except (AttributeError, ImportError, TypeError, ValueError):
+        rerun_bindings.save(path=str(path), default_blueprint=storage, recording=rec.to_native())
+    except (AttributeError, ImportError, TypeError, ValueError):  # another rerun version's internals
         rec.save(path, default_blueprint=blueprint(cfg, reference))
-        return
-    rerun_bindings.save(path=str(path), default_blueprint=storage, recording=rec.to_native())
 
 
 _BLUEPRINTS: dict[tuple, list[Chunk] | None] = {}
