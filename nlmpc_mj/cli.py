@@ -29,6 +29,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader went away (nlmpc-mj list | head): not an error of ours
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # so that flushing stdout at exit does not raise again
+        return 0
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -94,7 +98,8 @@ def _parser() -> argparse.ArgumentParser:
     ):
         sp = sub.add_parser(name, help=helptext)
         sp.add_argument("sweep", type=Path, help="the sweep TOML file")
-        sp.add_argument("--out", type=Path, help="output directory (default: runs/<sweep-name>/)")
+        default_out = "runs/<sweep-name>/" if name == "sweep" else "runs/<sweep-name>_margins/"
+        sp.add_argument("--out", type=Path, help=f"output directory (default: {default_out})")
         sp.add_argument(
             "--workers", type=int, default=os.cpu_count() or 1, help="local worker processes (default: cores)"
         )

@@ -161,3 +161,15 @@ def test_version_names_nlmpc_mj_and_its_libraries(capsys):
     for dist in ("mujoco", "casadi", "numpy", "rerun-sdk"):
         assert f"{dist} {importlib.metadata.version(dist)}" in out
     assert f"Python {platform.python_version()}" in out
+
+
+def test_a_reader_that_goes_away_is_not_an_error():
+    """`nlmpc-mj list | head -1`: the pipe closes before the list is written; no traceback, exit 0."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "nlmpc_mj.cli", "list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()  # before the child has written anything: its write gets EPIPE
+    stderr = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 0, stderr
+    assert "Traceback" not in stderr and "BrokenPipe" not in stderr
