@@ -338,6 +338,7 @@ def cli(args, plan=None, timeout=300):
     return subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=timeout, env=env)
 
 
+@pytest.mark.slow
 def test_cli_sweep_exits_3_on_a_crashed_trial_and_resume_reruns_it_to_one_row_per_trial(tmp_path):
     path = tmp_path / "small.toml"
     path.write_text(SWEEP)
