@@ -65,7 +65,7 @@ def install() -> None:
     with _lock:
         if _installed:
             return
-        mujoco.set_mju_user_warning(_on_warning)
+        mujoco.set_mju_user_warning(on_warning)
         config_type = getattr(mujoco, "MjLogConfig", None)  # MuJoCo >= 4.0
         if config_type is not None:
             config = config_type.get()
@@ -74,7 +74,7 @@ def install() -> None:
         _installed = True
 
 
-def _on_warning(message: str) -> None:
+def on_warning(message: str) -> None:
     key = message_key(message)
     if key is None:
         return

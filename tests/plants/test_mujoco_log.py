@@ -37,10 +37,10 @@ def test_a_capture_counts_the_messages_of_its_thread_and_nothing_else_is_lost(ca
     capture = mujoco_log.Capture()
     with capture:
         for _ in range(3):
-            mujoco_log._on_warning(LINESEARCH)
+            mujoco_log.on_warning(LINESEARCH)
         for i in range(mujoco_log.MAX_KINDS + 5):
-            mujoco_log._on_warning(f"kind {i}")
-    mujoco_log._on_warning("outside")  # MuJoCo used outside a plant: printed as MuJoCo would
+            mujoco_log.on_warning(f"kind {i}")
+    mujoco_log.on_warning("outside")  # MuJoCo used outside a plant: printed as MuJoCo would
     assert capture.counts[LINESEARCH] == 3
     assert len(capture.counts) == mujoco_log.MAX_KINDS + 1 and capture.counts[mujoco_log.OTHER] == 6
     assert capsys.readouterr().err == "MuJoCo warning: outside\n"
