@@ -75,6 +75,8 @@ def install() -> None:
 
 
 def on_warning(message: str) -> None:
+    """MuJoCo's warning handler (installed by :func:`install`): counts ``message`` in this thread's capture,
+    or prints it to stderr once, as MuJoCo would, where no plant is capturing."""
     key = message_key(message)
     if key is None:
         return
