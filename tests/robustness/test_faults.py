@@ -56,6 +56,17 @@ def data_lines(path: Path) -> int:
         return sum(1 for _ in csv.reader(handle)) - 1
 
 
+def differences(rows, clean, skip=frozenset()):
+    """The rows that differ from the clean run's (wall-time columns aside), as {index: {column: (got, clean)}}."""
+    got, want = comparable(rows), comparable(clean)
+    out = {}
+    for i in range(len(clean)):
+        if i not in skip and got[i] != want[i]:
+            out[i] = {k: (got[i].get(k), want[i].get(k)) for k in got[i].keys() | want[i].keys()}
+            out[i] = {k: v for k, v in out[i].items() if v[0] != v[1]}
+    return out
+
+
 def same_except(rows, clean, skip):
     """Rows equal to the clean run's (wall-time columns aside), except at the indices ``skip``."""
     keep = [i for i in range(len(clean)) if i not in skip]
@@ -329,7 +340,9 @@ def test_dask_a_worker_killed_from_outside_costs_no_trial(sweep, clean, fragile_
         killer = kill_when_started(plan, 3)
         rows = run(sweep, pool, tmp_path / "r.csv")
     killer.join(5)
-    assert faults.runs(plan, 3) == 2 and same_except(rows, clean, set()) and exit_status(rows) == 0
+    assert [r["index"] for r in rows] == [r["index"] for r in clean]
+    assert differences(rows, clean) == {}  # names the rows and columns that differ, for the intermittent case
+    assert faults.runs(plan, 3) == 2 and exit_status(rows) == 0
 
 
 # --- the command line (the exit status 3 needs cli.py to call exit_status) -----------------------------
