@@ -192,7 +192,8 @@ class MujocoPlant:
         if not np.isfinite(state).all():
             n, self.failure = int(np.argmin(np.all(np.isfinite(state), axis=1))), "non-finite state"
         grew = np.flatnonzero(self._warnings[_FATAL_INDEX] > before)
-        if len(grew) and self.failure is None:
+        warned = bool(len(grew)) and self.failure is None
+        if warned:
             self.failure = f"physics warning {_FATAL[grew[0]].name}"
         qpos, qvel = qpos[:n], qvel[:n]
         yaw, pitch, roll = _euler_columns(qpos[:, 3:7])
@@ -203,7 +204,7 @@ class MujocoPlant:
                 n = int(index[0]) + 1
                 # A fatal warning of this interval is the cause (a blow-up also tilts and lifts the
                 # chassis); MuJoCo counts warnings per call, not per step, so only the state truncates.
-                if self.failure is None or not self.failure.startswith("physics warning"):
+                if not warned:
                     self.failure = reason
         qpos, qvel = qpos[:n], qvel[:n]
         poses = np.empty((n, 3))

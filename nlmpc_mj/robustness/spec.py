@@ -443,8 +443,8 @@ def _check_keys(sweep: Sweep) -> None:
                 apply_override(raw, item)
             config_from_dict(raw, str(sweep.base), own)  # errors blame the probe's own keys first, as --set's
         except ConfigError as exc:
-            swept = where.split(".", 1)[-1] if where.startswith(("grid.", "montecarlo.keys.", "margin.")) else None
-            detail = exc.key if exc.key and exc.key not in (swept, *linked(swept or "")) else ""
+            swept = where.split(".", 1)[-1] if where.startswith(("grid.", "montecarlo.keys.", "margin.")) else ""
+            detail = exc.key if exc.key and exc.key not in linked(swept) else ""  # the swept key is named once
             raise ConfigError(source, where, f"{detail}: {exc.problem}" if detail else exc.problem) from None
 
 
