@@ -25,6 +25,26 @@ TIMING = {"wall_time", "real_time_factor", "physics_time", "solver_time", "other
 """results.csv columns that measure wall time (they differ between any two runs)."""
 
 
+def sweep_command(path, out, *extra):
+    """``nlmpc-mj sweep PATH --out OUT --workers 2 --rrd none`` as a subprocess command, in this interpreter."""
+    import sys
+
+    return [
+        sys.executable,
+        "-m",
+        "nlmpc_mj.cli",
+        "sweep",
+        str(path),
+        "--out",
+        str(out),
+        "--workers",
+        "2",
+        "--rrd",
+        "none",
+        *extra,
+    ]
+
+
 class Inline:
     """An executor that runs each task at once, in this process."""
 

@@ -6,7 +6,7 @@ import os
 import time
 
 import pytest
-from sweeps import SWEEP, Inline, comparable, run
+from sweeps import SWEEP, Inline, comparable, run, sweep_command
 
 from nlmpc_mj.errors import OutputError
 from nlmpc_mj.robustness.runner import executor, read_results, run_sweep, run_trial
@@ -127,23 +127,10 @@ def test_rrd_failed_keeps_exactly_the_failed_trials_recordings(sweep, tmp_path):
 @pytest.mark.slow
 def test_cli_sweep_writes_results_and_summary_and_refuses_to_overwrite(tmp_path):
     import subprocess
-    import sys
 
     path = tmp_path / "small.toml"
     path.write_text(SWEEP)
-    cmd = [
-        sys.executable,
-        "-m",
-        "nlmpc_mj.cli",
-        "sweep",
-        str(path),
-        "--out",
-        str(tmp_path / "out"),
-        "--workers",
-        "2",
-        "--rrd",
-        "none",
-    ]
+    cmd = sweep_command(path, tmp_path / "out")
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert len(read_results(tmp_path / "out" / "results.csv")) == 8
@@ -160,23 +147,10 @@ def test_cli_sweep_writes_results_and_summary_and_refuses_to_overwrite(tmp_path)
 def test_a_signal_stops_the_sweep_keeping_finished_rows_and_resume_finishes_it(tmp_path, sig):
     import signal
     import subprocess
-    import sys
 
     path = tmp_path / "long.toml"
     path.write_text(SWEEP.replace("trials = 2", "trials = 400"))
-    cmd = [
-        sys.executable,
-        "-m",
-        "nlmpc_mj.cli",
-        "sweep",
-        str(path),
-        "--out",
-        str(tmp_path / "out"),
-        "--workers",
-        "2",
-        "--rrd",
-        "none",
-    ]
+    cmd = sweep_command(path, tmp_path / "out")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     results = tmp_path / "out" / "results.csv"
     deadline = time.monotonic() + 120
