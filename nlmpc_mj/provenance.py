@@ -12,8 +12,10 @@ from __future__ import annotations
 import functools
 import importlib.metadata
 import platform
+import re
 import shutil
 import subprocess
+from collections.abc import Mapping
 from pathlib import Path
 
 DISTRIBUTIONS = {
@@ -26,6 +28,9 @@ DISTRIBUTIONS = {
 """provenance()'s key for each distribution whose version it records, and the distribution's name."""
 PACKAGE_DIR = Path(__file__).resolve().parent
 """The folder of the nlmpc_mj package this process imported."""
+LOCK_NAME = "constraints.txt"
+"""The lock: the versions the committed results were measured with (in the wheel beside the package's modules,
+at the top of a checkout)."""
 
 
 def provenance(refresh: bool = False) -> dict[str, str | bool | None]:
@@ -78,6 +83,66 @@ def summary_line(p: dict[str, str | bool | None] | None = None) -> str:
         parts.append("no git checkout")
     parts += [f"Python {p.get('python')}", f"platform `{p.get('platform')}`"]
     return ", ".join(parts)
+
+
+def lock_file() -> Path | None:
+    """The lock this package was released with: the wheel's copy, else the checkout's; None without either."""
+    for candidate in (PACKAGE_DIR / LOCK_NAME, PACKAGE_DIR.parent / LOCK_NAME):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+@functools.cache
+def locked_versions() -> dict[str, str]:
+    """The lock's pins, by distribution name as pip normalises it (``rerun-sdk``); empty without a lock."""
+    path = lock_file()
+    if path is None:
+        return {}
+    pins: dict[str, str] = {}
+    for line in path.read_text().splitlines():
+        name, sep, pinned = line.split("#", 1)[0].strip().partition("==")
+        if sep and name and pinned:
+            pins[_normalise(name)] = pinned.strip()
+    return pins
+
+
+def off_lock(p: Mapping[str, str | bool | None] | None = None) -> dict[str, tuple[str | None, str]]:
+    """The recorded libraries whose versions differ from the lock's: distribution -> (installed, locked).
+
+    Args:
+        p: A provenance entry (:func:`provenance`); by default this process's.
+    """
+    p = provenance() if p is None else p
+    pins = locked_versions()
+    out: dict[str, tuple[str | None, str]] = {}
+    for key, dist in DISTRIBUTIONS.items():
+        locked = pins.get(_normalise(dist))
+        installed = p.get(key)
+        if key != "nlmpc_mj" and locked is not None and installed != locked:
+            out[dist] = (None if installed is None else str(installed), locked)
+    return out
+
+
+def lock_line(p: Mapping[str, str | bool | None] | None = None) -> str:
+    """One markdown sentence on whether the results were produced with the lock's versions (summary.md)."""
+    p = provenance(refresh=True) if p is None else p
+    if not locked_versions():
+        return "No lock (constraints.txt) found to compare the versions with."
+    differing = off_lock(p)
+    if not differing:
+        return "The libraries are the lock's versions (constraints.txt)."
+    parts = [f"{dist} {got or 'not installed'} (lock: {locked})" for dist, (got, locked) in differing.items()]
+    return (
+        "**Not the lock's versions** (constraints.txt): "
+        + ", ".join(parts)
+        + "; figures may differ from the committed results (docs/install.md)."
+    )
+
+
+def _normalise(distribution: str) -> str:
+    """A distribution's name as pip compares them (PEP 503): lower case, runs of -, _ and . as one -."""
+    return re.sub(r"[-_.]+", "-", distribution).lower()
 
 
 def _version(distribution: str) -> str | None:

@@ -49,6 +49,18 @@ def test_the_wheel_ships_every_experiment_and_the_mjcf(site):
     assert shipped == {p.relative_to(EXPERIMENTS) for p in EXPERIMENTS.rglob("*.toml")} and len(shipped) >= 19
     for name in ("scene.xml", "diffdrive.xml"):
         assert (packaged / "mjcf" / name).read_bytes() == (MJCF / name).read_bytes()
+    assert (packaged / "constraints.txt").read_bytes() == (ROOT / "constraints.txt").read_bytes()  # the lock
+
+
+def test_ci_runs_the_readmes_test_command_against_the_lock():
+    """The README's first lines are the install-and-run and install-and-test commands; CI runs the second as
+    written, and both install the lock."""
+    block = re.search(r"```bash\n(.*?)```", (ROOT / "README.md").read_text(encoding="utf-8"), re.S)[1]
+    run, test = (line.split("  #")[0].strip() for line in block.strip().splitlines()[:2])
+    assert run.startswith("pip install -c constraints.txt ") and run.endswith("&& nlmpc-mj run")
+    assert test.startswith("pip install -c constraints.txt ") and test.endswith("&& pytest")
+    ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
+    assert f"\n  {test}\n" in ci
 
 
 def test_the_installed_package_lists_and_runs_its_own_experiments_from_another_folder(site, tmp_path):

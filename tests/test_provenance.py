@@ -111,3 +111,29 @@ def test_refresh_recomputes_and_summaries_use_it(monkeypatch):
     assert again["git_commit"] != "f" * 40 and {k: again[k] for k in prov.DISTRIBUTIONS} == {
         k: before[k] for k in prov.DISTRIBUTIONS
     }
+
+
+def test_the_lock_pins_every_recorded_library_and_is_read_as_pip_would(tmp_path, monkeypatch):
+    pins = prov.locked_versions()
+    assert {"mujoco", "casadi", "numpy", "rerun-sdk"} <= set(pins)  # rerun_sdk / Rerun-SDK normalised
+    lock = tmp_path / "constraints.txt"
+    lock.write_text("# a comment\nMuJoCo==9.9.9  # trailing\nrerun_sdk==0.1.0\nnumpy>=2\n\n")
+    monkeypatch.setattr(prov, "lock_file", lambda: lock)
+    prov.locked_versions.cache_clear()
+    try:
+        assert prov.locked_versions() == {"mujoco": "9.9.9", "rerun-sdk": "0.1.0"}  # a range is no pin
+        p = {"nlmpc_mj": "0.1.0", "mujoco": "9.9.9", "casadi": "3.8.2", "numpy": "2.4.6", "rerun_sdk": "0.2.0"}
+        assert prov.off_lock(p) == {"rerun-sdk": ("0.2.0", "0.1.0")}
+        line = prov.lock_line(p)
+        assert line.startswith("**Not the lock's versions**") and "rerun-sdk 0.2.0 (lock: 0.1.0)" in line
+        assert "mujoco" not in line
+        assert prov.lock_line({**p, "rerun_sdk": "0.1.0"}) == "The libraries are the lock's versions (constraints.txt)."
+    finally:
+        prov.locked_versions.cache_clear()
+
+
+def test_the_lock_is_the_checkouts_constraints_file():
+    path = prov.lock_file()
+    assert path is not None and path.name == "constraints.txt"
+    lines = [line for line in path.read_text().splitlines() if line and not line.startswith("#")]
+    assert all("==" in line for line in lines), "the lock pins every package it lists"

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from nlmpc_mj.provenance import summary_line
+from nlmpc_mj.provenance import lock_line, summary_line
 from nlmpc_mj.robustness.spec import Sweep, linked
 from nlmpc_mj.robustness.stats import (
     CHAOTIC_CV,
@@ -217,7 +217,7 @@ def summary_markdown(sweep: Sweep, rows: list[dict[str, Any]], command: str) -> 
     errors = [r for r in rows if r.get("status") == "error"]
     if errors:
         lines += ["", f"{len(errors)} trials raised; first: `{errors[0].get('error')}`."]
-    lines += ["", "## Provenance", "", f"Written with {summary_line()}."]
+    lines += ["", "## Provenance", "", f"Written with {summary_line()}.", "", lock_line()]
     return "\n".join(lines) + "\n"
 
 

@@ -5,7 +5,9 @@ import csv
 import json
 import subprocess
 import sys
+from collections import Counter
 
+import mujoco
 import pytest
 
 from nlmpc_mj.plants import mujoco_log
@@ -13,23 +15,18 @@ from nlmpc_mj.plants import mujoco_log
 PUSH = "plant.mismatch.push={time=1.0, force=[1e6, 0.0], duration=0.1}"
 """An absurd push: a million newtons on a 1 kg robot, which blows the simulation up."""
 OVERRIDES = ["duration=2.0", PUSH]
-LINESEARCH = "Linesearch objective is not convex"
+MESSAGE = "Linesearch objective is not convex"
+"""A message without a counter in mjData.warning (the wording is only a sample: the tests do not need MuJoCo
+to print it)."""
 
 
 def test_the_warnings_mujoco_counts_itself_are_left_to_its_counters():
-    for text in (
-        "QACC at DOF 0. The simulation is unstable. Time = 1.0220.",
-        "CTRL at ACTUATOR 12. The simulation is unstable.",
-    ):
-        assert mujoco_log.message_key(f"Nan, Inf or huge value in {text}") is None
-    assert (
-        mujoco_log.message_key(
-            "Inertia matrix is too close to singular, or the effective-metric solve failed to converge, "
-            "at DOF 7. Check model. Time = 1.0280."
-        )
-        is None
-    )
-    assert mujoco_log.message_key(f"{LINESEARCH}") == LINESEARCH
+    # Each warning mjData.warning counts, in the wording of the MuJoCo installed, with MuJoCo's time suffix.
+    for name, value in mujoco.mjtWarning.__members__.items():
+        if name != "mjNWARNING":
+            text = mujoco.mju_warningText(int(value), 12)
+            assert mujoco_log.message_key(f"{text} Time = 1.0220.") is None, name
+    assert mujoco_log.message_key(f"{MESSAGE}") == MESSAGE
     assert mujoco_log.message_key("Some warning. Time = 3.5000.") == "Some warning."
 
 
@@ -37,11 +34,11 @@ def test_a_capture_counts_the_messages_of_its_thread_and_nothing_else_is_lost(ca
     capture = mujoco_log.Capture()
     with capture:
         for _ in range(3):
-            mujoco_log.on_warning(LINESEARCH)
+            mujoco_log.on_warning(MESSAGE)
         for i in range(mujoco_log.MAX_KINDS + 5):
             mujoco_log.on_warning(f"kind {i}")
     mujoco_log.on_warning("outside")  # MuJoCo used outside a plant: printed as MuJoCo would
-    assert capture.counts[LINESEARCH] == 3
+    assert capture.counts[MESSAGE] == 3
     assert len(capture.counts) == mujoco_log.MAX_KINDS + 1 and capture.counts[mujoco_log.OTHER] == 6
     assert capsys.readouterr().err == "MuJoCo warning: outside\n"
 
@@ -63,8 +60,12 @@ def test_an_absurd_push_gives_one_warning_line_counts_in_metrics_and_no_log_file
     assert sorted(p.name for p in captured.iterdir()) == ["out"]  # no MUJOCO_LOG.TXT
     metrics = json.loads((captured / "out" / "metrics.json").read_text())
     physics = metrics["warnings"]["physics"]
-    assert physics[LINESEARCH] > 0 and metrics["physics_messages"] == {LINESEARCH: physics[LINESEARCH]}
-    assert {k: v for k, v in physics.items() if k.startswith("mjWARN_")} == metrics["physics_warnings"]
+    counted = {k: v for k, v in physics.items() if k.startswith("mjWARN_")}
+    messages = {k: v for k, v in physics.items() if not k.startswith("mjWARN_")}
+    # Which warnings a blow-up raises depends on the MuJoCo version; that they are all counted, in one place,
+    # does not: the counters' kinds, and every other message by its text.
+    assert counted and counted == metrics["physics_warnings"]
+    assert messages == metrics["physics_messages"]
     assert f"{sum(physics.values())} MuJoCo warnings" in warned[0]
 
     # The same run with MuJoCo's own handler left in place: what it prints, and its log file.
@@ -76,11 +77,14 @@ def test_an_absurd_push_gives_one_warning_line_counts_in_metrics_and_no_log_file
     )
     own = subprocess.run([sys.executable, "-c", script], cwd=default, capture_output=True, text=True, timeout=300)
     assert own.returncode == 0, own.stderr
-    printed = [line for line in (own.stdout + own.stderr).splitlines() if line.startswith("WARNING: ")]
-    assert sum(line == f"WARNING: {LINESEARCH}" for line in printed) == physics[LINESEARCH]
-    # mjData.warning kinds: MuJoCo prints the first of each, the counters (physics_warnings) hold them all.
-    kinds = {line.split(" value in ")[1].split()[0] for line in printed if "huge value in" in line}
-    assert {f"mjWARN_BAD{k}" for k in kinds} == {k for k in physics if k.startswith("mjWARN_BAD")}
+    output = (own.stdout + own.stderr).splitlines()
+    printed = [line.removeprefix("WARNING: ") for line in output if line.startswith("WARNING: ")]
+    keys = [mujoco_log.message_key(line) for line in printed]
+    # Every message MuJoCo printed that has no counter is counted as often as it was printed ...
+    assert Counter(k for k in keys if k is not None and k in messages) == Counter(messages)
+    # ... and mjData.warning's kinds: MuJoCo prints the first of each, the counters hold them all.
+    first = [line for line, key in zip(printed, keys, strict=True) if key is None]
+    assert len(first) == len(counted)
     assert (default / "MUJOCO_LOG.TXT").exists()  # what the capture keeps out of the working folder
 
 
@@ -102,7 +106,7 @@ def test_a_sweeps_workers_keep_mujocos_warnings_off_its_stderr(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     assert "0 of 2 trials passed" in proc.stdout
-    assert "WARNING" not in proc.stderr and LINESEARCH not in proc.stderr
+    assert "WARNING" not in proc.stderr and MESSAGE not in proc.stderr
     # One line for the whole sweep, its total the sum of the per-trial counts in results.csv.
     rows = list(csv.DictReader((tmp_path / "out" / "results.csv").open()))
     total = sum(int(r["physics_warnings"]) for r in rows)
