@@ -47,7 +47,7 @@ TRANSCRIPTIONS = ["single_shooting", "multiple_shooting"]
 
 def bench(stem: str, solver: str, transcription: str, repeats: int) -> dict[str, object]:
     cfg = load_config(PAPER / f"{stem}.toml", [*SOLVERS[solver], f"controller.transcription={transcription}"])
-    reference_run = run_experiment(
+    baseline_run = run_experiment(
         load_config(PAPER / f"{stem}.toml", [*SOLVERS["ipopt"], f"controller.transcription={transcription}"])
     )
     builds, solves, firsts, rtfs, failures = [], [], [], [], 0
@@ -81,7 +81,7 @@ def bench(stem: str, solver: str, transcription: str, repeats: int) -> dict[str,
         rtfs.append(result.metrics["real_time_factor"])
         failures += result.metrics["solver_failures"]
     s, every = np.array(solves), np.array(solves + firsts)
-    ipopt_ie = reference_run.metrics["integrated_error"]
+    ipopt_ie = baseline_run.metrics["integrated_error"]
     return {
         "experiment": stem,
         "solver": solver,
@@ -98,7 +98,7 @@ def bench(stem: str, solver: str, transcription: str, repeats: int) -> dict[str,
         "p99_all_ms": float(np.percentile(every, 99)),
         "failures": failures,
         "real_time_factor": float(np.median(rtfs)),
-        "max_state_diff_vs_ipopt": float(np.max(np.abs(result.poses - reference_run.poses))),
+        "max_state_diff_vs_ipopt": float(np.max(np.abs(result.poses - baseline_run.poses))),
         "integrated_error": float(result.metrics["integrated_error"]),
         "integrated_error_ipopt": float(ipopt_ie),
     }

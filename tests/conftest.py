@@ -10,7 +10,7 @@ from paths import PAPER
 from nlmpc_mj import load_config, run_experiment
 
 IPOPT = 'controller.solver="ipopt"'
-"""The override that makes a paper experiment the IPOPT reference run."""
+"""The override that makes a paper experiment the IPOPT baseline run."""
 
 
 @pytest.fixture
@@ -34,7 +34,7 @@ def _read_only(result):
 @pytest.fixture(scope="session")
 def paper_run():
     """A paper experiment's run by stem and overrides, run once per session and shared by every test that
-    asks for it (tests only read it). For reference runs and default runs that several tests compare with;
+    asks for it (tests only read it). For baseline runs and default runs that several tests compare with;
     a test about how a run is built (caches, fallbacks, determinism) runs its own."""
     runs: dict[tuple[str, tuple[str, ...]], object] = {}
 
@@ -48,8 +48,8 @@ def paper_run():
 
 
 @pytest.fixture(scope="session")
-def ipopt_reference(paper_run):
-    """The IPOPT reference run of a paper experiment (exact Hessian), once per session."""
+def ipopt_baseline(paper_run):
+    """The IPOPT baseline run of a paper experiment (exact Hessian), once per session."""
     return lambda stem: paper_run(stem, IPOPT)
 
 

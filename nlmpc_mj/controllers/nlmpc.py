@@ -187,7 +187,7 @@ def _prepared(
 
 
 def _compiles(cfg: ControllerConfig) -> bool:
-    """Whether the controller runs compiled functions (jit; ipopt, the reference, never does)."""
+    """Whether the controller runs compiled functions (jit; ipopt, the exact-Hessian baseline, never does)."""
     return cfg.jit and cfg.solver != "ipopt"
 
 

@@ -25,10 +25,10 @@ FAST = {
 
 @pytest.mark.parametrize("stem", ["fig07_exponential", "fig11_tracking_exponential"])
 @pytest.mark.parametrize("overrides", FAST.values(), ids=FAST.keys())
-def test_fast_solver_reaches_the_ipopt_closed_loop(paper_run, ipopt_reference, stem, overrides):
-    reference = ipopt_reference(stem)
+def test_fast_solver_reaches_the_ipopt_closed_loop(paper_run, ipopt_baseline, stem, overrides):
+    baseline = ipopt_baseline(stem)
     fast = paper_run(stem, *overrides)
-    assert np.max(np.abs(fast.poses - reference.poses)) <= EQUIVALENT
+    assert np.max(np.abs(fast.poses - baseline.poses)) <= EQUIVALENT
     assert fast.metrics["solver_failures"] == 0
 
 
@@ -36,36 +36,36 @@ PAPER_NLMPC = sorted(path.stem for path in PAPER.glob("*.toml") if load_config(p
 
 
 @pytest.mark.parametrize("stem", PAPER_NLMPC)
-def test_the_default_solver_reaches_ipopt_on_every_paper_experiment(paper_run, ipopt_reference, stem):
-    reference = ipopt_reference(stem)
+def test_the_default_solver_reaches_ipopt_on_every_paper_experiment(paper_run, ipopt_baseline, stem):
+    baseline = ipopt_baseline(stem)
     default = paper_run(stem)
-    assert np.max(np.abs(default.poses - reference.poses)) <= EQUIVALENT
-    assert default.metrics["solver_failures"] == reference.metrics["solver_failures"] == 0
+    assert np.max(np.abs(default.poses - baseline.poses)) <= EQUIVALENT
+    assert default.metrics["solver_failures"] == baseline.metrics["solver_failures"] == 0
 
 
 @pytest.mark.parametrize("stem", ["fig09_exponential_terminal_constraint", "nlmpc_from_2_-1_1"])
-def test_the_deeper_line_search_reaches_ipopt_where_three_steps_did_not(paper_config, paper_run, ipopt_reference, stem):
+def test_the_deeper_line_search_reaches_ipopt_where_three_steps_did_not(paper_config, paper_run, ipopt_baseline, stem):
     """Fig. 9's first QP (the terminal constraint linearised at the initial input) has no feasible step,
     and from [2, -1, 1] a forced step leads to a local minimum of twice IPOPT's cost (measured)."""
-    reference = ipopt_reference(stem)
+    baseline = ipopt_baseline(stem)
     default = paper_run(stem)
-    assert np.max(np.abs(default.poses - reference.poses)) <= EQUIVALENT
+    assert np.max(np.abs(default.poses - baseline.poses)) <= EQUIVALENT
     assert default.metrics["solver_failures"] == 0
     shallow = run_experiment(paper_config(stem, "controller.line_search_steps=3", "controller.qp_retry=false"))
-    assert np.max(np.abs(shallow.poses - reference.poses)) > 0.1
+    assert np.max(np.abs(shallow.poses - baseline.poses)) > 0.1
 
 
-def test_rti_takes_one_iteration_per_sample_and_still_converges(paper_config, ipopt_reference):
-    reference = ipopt_reference("fig07_exponential")
+def test_rti_takes_one_iteration_per_sample_and_still_converges(paper_config, ipopt_baseline):
+    baseline = ipopt_baseline("fig07_exponential")
     rti = run_experiment(paper_config("fig07_exponential", 'controller.solver="rti"'))
     assert max(r.iterations for r in rti.control.records) == 1  # 0 where the warm start was already a KKT point
     assert rti.metrics["solver_failures"] == 0
     assert rti.metrics["final_position_error"] < 0.01
     # Its loss: measured 0.0867 against IPOPT's 0.0579 (+50%); a bound that would catch a broken RTI.
     assert (
-        reference.metrics["integrated_error"]
+        baseline.metrics["integrated_error"]
         < rti.metrics["integrated_error"]
-        < 2 * reference.metrics["integrated_error"]
+        < 2 * baseline.metrics["integrated_error"]
     )
 
 
