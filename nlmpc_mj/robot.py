@@ -169,9 +169,11 @@ def _describe(path: str, version: int) -> RobotDescription:
         message = " ".join(str(exc).split())
         raise RobotError(f"robot file {path} does not compile: {message}") from None
     try:
-        return read_description(model)
+        desc = read_description(model)
     except RobotError as exc:
         raise RobotError(f"robot file {path} breaks the naming convention (mjcf/README.md): {exc}") from None
+    check_rests_on_floor(path, desc)
+    return desc
 
 
 def _find(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str, what: str) -> int:
@@ -251,6 +253,82 @@ def check_convention(model: mujoco.MjModel) -> None:
         a, b = (values[model.actuator(f"{s}_wheel").id] for s in WHEELS)
         if not np.array_equal(a, b):
             raise RobotError(f"the wheels' actuators must be alike ({field})")
+
+
+REST_TOLERANCE = 1e-3
+"""How far [m] a wheel's or the castor's contact geom may be from the floor, above it or sunk into it, with the
+robot at its resting pose (:func:`floor_clearances`). 1 mm: several times what a contact settles under its load
+(0.14 mm on diffdrive), the rounding of a hand-written MJCF, and 0.6 degrees of pitch over a 0.1 m castor offset;
+a castor floating by 2 cm (11 degrees) is a mistake, not a tolerance."""
+CONTACT_GEOMS = (*(f"{side}_wheel_collision" for side in WHEELS), CASTOR_GEOM)
+"""The geoms that carry the robot on the floor: the wheels', then the castor's."""
+
+
+def rest_data(path: str | Path) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """The robot on the floor (the plant's scene, :func:`nlmpc_mj.plants.model.scene_spec`, nominal) at its
+    resting pose, placed as :class:`nlmpc_mj.plants.mujoco_plant.MujocoPlant` starts it: the ``home`` keyframe
+    if there is one, then the chassis upright with its frame at the wheel radius above the floor (the x, y and
+    heading of ``initial_state`` do not change a distance to a flat floor). Kinematics only, nothing stepped."""
+    from nlmpc_mj.plants.model import scene_spec  # the plant's scene, so that the check measures what runs
+
+    model = scene_spec(path).compile()
+    data = mujoco.MjData(model)
+    home = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
+    if home >= 0:
+        mujoco.mj_resetDataKeyframe(model, data, home)
+    data.qpos[:3] = [0.0, 0.0, model.geom_size[model.geom(CONTACT_GEOMS[0]).id, 0]]
+    data.qpos[3:7] = [1.0, 0.0, 0.0, 0.0]
+    mujoco.mj_kinematics(model, data)
+    return model, data
+
+
+def floor_clearances(path: str | Path) -> dict[str, float]:
+    """Each contact geom's (:data:`CONTACT_GEOMS`) signed distance to the floor at rest (:func:`rest_data`) in
+    [m], by MuJoCo's own collision test (mj_geomDistance): positive above the floor, negative sunk into it; inf
+    for a geom whose contype and conaffinity never let it touch the floor."""
+    model, data = rest_data(path)
+    floor = _floor_geom(model)
+    clearances = {}
+    for name in CONTACT_GEOMS:
+        geom = model.geom(name).id
+        collides = (model.geom_contype[geom] & model.geom_conaffinity[floor]) or (
+            model.geom_contype[floor] & model.geom_conaffinity[geom]
+        )
+        gap = mujoco.mj_geomDistance(model, data, geom, floor, 10.0, None) if collides else np.inf
+        clearances[name] = float(gap)
+    return clearances
+
+
+def _floor_geom(model: mujoco.MjModel) -> int:
+    """mjcf/floor.xml's floor in a scene: "floor", or its attach-prefixed name where the robot has a "floor"."""
+    for name in ("scene_floor", "floor"):
+        index = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+        if index >= 0 and model.geom_bodyid[index] == 0 and model.geom_type[index] == mujoco.mjtGeom.mjGEOM_PLANE:
+            return int(index)
+    raise RobotError("the floor (mjcf/floor.xml) has no plane geom named 'floor'")
+
+
+def check_rests_on_floor(path: str | Path, desc: RobotDescription) -> None:
+    """Raise :class:`RobotError` (one line: the file, the geom and the gap in [mm]) unless both wheels and the
+    castor touch the floor at rest, within :data:`REST_TOLERANCE`. A wheel off the floor cannot drive; a castor
+    above it lets the chassis tip onto it at the start, and one sunk into it is pushed out as the run starts:
+    either way the robot does not rest as its description (castor load, centre-of-mass height, the "robot"
+    limits) assumes."""
+    for name, gap in floor_clearances(path).items():
+        part = "the castor" if name == CASTOR_GEOM else "a wheel"
+        if not np.isfinite(gap):
+            problem = "never touches the floor (its contype and conaffinity exclude the floor's)"
+        elif gap > REST_TOLERANCE:
+            problem = f"is {gap * 1e3:.1f} mm above the floor at rest"
+        elif gap < -REST_TOLERANCE:
+            problem = f"is sunk {-gap * 1e3:.1f} mm into the floor at rest"
+        else:
+            continue
+        raise RobotError(
+            f"robot file {path}: geom {name!r} ({part}) {problem}, with the chassis frame at the wheel radius "
+            f"({desc.wheel_radius:g} m) above it; wheels and castor must touch the floor within "
+            f"{REST_TOLERANCE * 1e3:g} mm (mjcf/README.md)"
+        )
 
 
 def read_description(model: mujoco.MjModel) -> RobotDescription:
