@@ -351,16 +351,14 @@ def _stop_on_signals():
 
 
 def _view(args: argparse.Namespace) -> int:
-    import shutil
-    import subprocess
+    from nlmpc_mj.viewer.native import open_native
 
     path = _recording(Path(args.path))
     if args.web:
         return _view_web(path, _port(args.port))
     if args.port is not None:
         raise ConfigError("--port", "", "needs --web (the native viewer opens no port of ours)")
-    exe = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
-    return subprocess.call([exe, str(path)])
+    return open_native(path, args.path)  # no display, or the viewer failing: one line naming --web, exit 1
 
 
 def _recording(path: Path) -> Path:
@@ -375,7 +373,7 @@ def _recording(path: Path) -> Path:
 
 
 def _port(text: str | None) -> int:
-    from nlmpc_mj.loggers.web import DEFAULT_PORT
+    from nlmpc_mj.viewer.web import DEFAULT_PORT
 
     if text is None:
         return DEFAULT_PORT
@@ -390,7 +388,7 @@ def _view_web(path: Path, port: int) -> int:
     import getpass
     import socket
 
-    from nlmpc_mj.loggers.web import PortError, RecordingServer
+    from nlmpc_mj.viewer.web import PortError, RecordingServer
 
     try:
         server = RecordingServer(path, port)

@@ -1,4 +1,4 @@
-"""``nlmpc-mj view --web``: one HTTP port serves a recording to Rerun's web viewer (nlmpc_mj/loggers/web.py), bad
+"""``nlmpc-mj view --web``: one HTTP port serves a recording to Rerun's web viewer (nlmpc_mj/viewer/web.py), bad
 input is a one-line error with exit status 2, Ctrl-C stops it cleanly, and in a real browser (Debian's
 chromium driven by Playwright) the page draws the recording's layout: the plots, the robot and the path, in
 colours that read on the web viewer's light theme.
