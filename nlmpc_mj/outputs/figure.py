@@ -1,4 +1,8 @@
-"""The paper-style figure of a run: states and inputs against time, and the x-y path."""
+"""The paper-style figure of a run: states and inputs against time, and the x-y path.
+
+On the MuJoCo plant the input plots show, beside the commanded u and w, what the chassis achieved: where the wheels
+skid (a yaw-rate step beyond the grip, docs/robot_limits.md) the two part, which the commanded inputs alone hide.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +13,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from nlmpc_mj.result import Result
@@ -22,8 +27,31 @@ def png_bytes(fig: Figure, dpi: int = 100) -> bytes:
     return buffer.getvalue()
 
 
-def figure_png(result: Result) -> bytes:
-    """Render the figure to PNG bytes."""
+def achieved_velocities(times: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The chassis' forward speed u [m/s] and yaw rate w [rad/s] from plant-rate true poses: over each step,
+    the displacement along the heading at the step's end, and the heading's change, divided by the step.
+
+    MuJoCo integrates positions with the velocity at the step's end (semi-implicit Euler), so on the MuJoCo
+    plant these are the chassis velocity of each step (what the plant's ``achieved`` computes from qvel), to
+    within the chassis' pitch and roll.
+
+    Args:
+        times: Plant-rate times [s], (N + 1,).
+        poses: Plant-rate poses [x, y, theta] in [m, m, rad], theta unwrapped, (N + 1, 3).
+
+    Returns:
+        The times of the steps' ends [s], (N,), and [u, w] at them, (N, 2).
+    """
+    dt = np.diff(times)
+    step = np.diff(poses, axis=0)
+    theta = poses[1:, 2]
+    u = (step[:, 0] * np.cos(theta) + step[:, 1] * np.sin(theta)) / dt
+    return times[1:], np.column_stack([u, step[:, 2] / dt])
+
+
+def figure(result: Result) -> Figure:
+    """The run's figure: states against the reference, inputs (commanded; on the MuJoCo plant also achieved)
+    against their bounds, and the x-y path."""
     cfg = result.config
     ctrl = cfg.controller
     fig = plt.figure(figsize=(11, 6.5), layout="constrained")
@@ -41,20 +69,7 @@ def figure_png(result: Result) -> bytes:
     ax_state.legend(loc="upper right", ncol=3, fontsize=8)
     ax_state.set_title("states (dotted: reference)", fontsize=9)
 
-    tc = np.array(result.control.t)
-    cmd = np.array(result.control.command).reshape(-1, 2)
-    end = t[-1]
-    for ax, col, bounds, label in ((ax_u, 0, ctrl.u_bounds, "u [m/s]"), (ax_w, 1, ctrl.w_bounds, "w [rad/s]")):
-        if len(tc):
-            ax.step(np.append(tc, end), np.append(cmd[:, col], cmd[-1, col]), where="post", color="C3")
-        for b in bounds:
-            ax.axhline(b, color="0.5", ls="--", lw=0.8)
-        ax.set_ylabel(label)
-    ax_w.set_xlabel("t [s]")
-    fails = [tt for tt, s in zip(tc, result.control.status(), strict=False) if s.startswith("failed")]
-    if fails:
-        ax_u.plot(fails, np.zeros(len(fails)), "kx", ms=4, label="solver failure")
-        ax_u.legend(loc="upper right", fontsize=8)
+    _inputs(result, ax_u, ax_w)
 
     if np.ptp(refs[:, :2], axis=0).max() < 1e-12:
         ax_xy.plot(*refs[0, :2], "k+", ms=14, mew=2, label="setpoint")
@@ -75,4 +90,36 @@ def figure_png(result: Result) -> bytes:
         f"final position error {m['final_position_error']:.2e} m",
         fontsize=10,
     )
-    return png_bytes(fig, dpi=110)
+    return fig
+
+
+def _inputs(result: Result, ax_u: Axes, ax_w: Axes) -> None:
+    """u and w: commanded (held over each sample), achieved by the chassis on the MuJoCo plant, and the bounds."""
+    ctrl = result.config.controller
+    tc = np.array(result.control.t)
+    cmd = np.array(result.control.command).reshape(-1, 2)
+    end = result.times[-1]
+    achieved: tuple[np.ndarray, np.ndarray] | None = None
+    if result.config.plant.type == "mujoco" and len(result.times) > 1:
+        achieved = achieved_velocities(result.times, result.poses)
+    for ax, col, bounds, label in ((ax_u, 0, ctrl.u_bounds, "u [m/s]"), (ax_w, 1, ctrl.w_bounds, "w [rad/s]")):
+        if len(tc):
+            held = np.append(cmd[:, col], cmd[-1, col])
+            ax.step(np.append(tc, end), held, where="post", color="C3", label="commanded")
+        if achieved is not None:
+            ax.plot(achieved[0], achieved[1][:, col], color="C0", lw=0.9, label="achieved (chassis)")
+        for k, b in enumerate(bounds):
+            ax.axhline(b, color="0.5", ls="--", lw=0.8, label="bounds" if k == 0 else None)
+        ax.set_ylabel(label)
+    ax_w.set_xlabel("t [s]")
+    fails = [tt for tt, s in zip(tc, result.control.status(), strict=False) if s.startswith("failed")]
+    if fails:
+        ax_u.plot(fails, np.zeros(len(fails)), "kx", ms=4, label="solver failure")
+    if achieved is not None or fails:
+        for ax in (ax_u, ax_w):
+            ax.legend(loc="upper right", fontsize=8, ncol=4)
+
+
+def figure_png(result: Result) -> bytes:
+    """Render the figure to PNG bytes."""
+    return png_bytes(figure(result), dpi=110)
