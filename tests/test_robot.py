@@ -339,12 +339,30 @@ def test_a_robot_that_breaks_the_convention_exits_the_cli_with_one_line(tmp_path
     assert "breaks the naming convention (mjcf/README.md): no actuator named 'left_wheel'" in err
 
 
+def readme_robot(folder: Path) -> Path:
+    """mjcf/README.md's minimal robot (its first xml block), written to ``folder``."""
+    xml = re.search(r"```xml\n(.*?)```", (ROOT / "mjcf" / "README.md").read_text(), re.S)[1]
+    path = folder / "minimal.xml"
+    path.write_text(xml)
+    return path
+
+
+def test_the_minimal_robot_of_mjcf_readme_runs_the_default_experiment_without_tipping(tmp_path):
+    """The default experiment (fig. 7 in MuJoCo, no "robot" limits: it reverses at full torque first) for 3 s on
+    the page's robot: completed, not tipped, pitch below 0.1 rad (measured 0.04 over the 10 s run; with the
+    former 0.2 N m per wheel it tipped at 0.2 s, pitch 0.51 rad)."""
+    from nlmpc_mj.config.experiments import DEFAULT_EXPERIMENT
+
+    path = readme_robot(tmp_path)
+    r = run_experiment(load_config(DEFAULT_EXPERIMENT, [f"plant.robot='{path}'", "duration=3.0"]))
+    assert r.metrics["status"] == "completed" and r.metrics["simulated_time"] == pytest.approx(3.0)
+    assert not r.metrics["tipped"] and r.metrics["max_pitch"] < 0.1 and r.metrics["max_roll"] < 0.1
+
+
 def test_the_minimal_robot_of_mjcf_readme_is_described_and_driven_to_the_origin(tmp_path):
     """mjcf/README.md's example robot: its stated geometry is read back, and fig. 7 with its "robot" limits
     ends within 0.02 m and 0.05 rad of the origin."""
-    xml = re.search(r"```xml\n(.*?)```", (ROOT / "mjcf" / "README.md").read_text(), re.S)[1]
-    path = tmp_path / "minimal.xml"
-    path.write_text(xml)
+    path = readme_robot(tmp_path)
     d = robot.describe(path)
     assert (d.wheel_radius, d.track_width, d.chassis_mass, d.castor_offset) == (0.04, 0.2, 1.0, 0.1)
     r = run_experiment(load_config(MUJOCO / "fig07_feasible.toml", [f"plant.robot='{path}'"]))
