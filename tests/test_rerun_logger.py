@@ -14,6 +14,7 @@ import itertools
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -308,6 +309,48 @@ def test_the_first_and_the_later_recordings_in_a_process_hold_the_same(tmp_path,
     first, second, third = (_contents(p) for p in paths)
     assert first["/robot3d/visual_geometries/world/floor"][0] and first["/timeseries/wheels"][1] > 0
     assert first == second == third
+
+
+def test_later_recordings_save_with_the_blueprint_made_once(tmp_path, monkeypatch):
+    """From the second recording of a layout on, the blueprint made once (public API: a blueprint file read back)
+    is saved through the one private path (_save_with_blueprint_chunks), which works on the pinned rerun-sdk:
+    every recording then holds the same blueprint as the first, saved by the public call."""
+    from nlmpc_mj.loggers import rerun_logger
+
+    monkeypatch.setattr(rerun_logger, "_BLUEPRINTS", {})
+    used: list[bool] = []
+    private = rerun_logger._save_with_blueprint_chunks
+    monkeypatch.setattr(rerun_logger, "_save_with_blueprint_chunks", lambda *a: used.append(private(*a)) or used[-1])
+    cfg = load_config("paper/fig07_exponential", ["duration=0.4"])
+    paths = [tmp_path / f"run{i}.rrd" for i in range(3)]
+    for path in paths:
+        run_experiment(cfg, RerunLogger(Sink(save=path)))
+    assert used == [True, True]
+    blueprints = []
+    for path in paths:
+        reader = rerun.chunk.RrdReader(path)
+        (store,) = reader.blueprints()
+        blueprints.append(sorted((c.entity_path, c.num_rows) for c in reader.stream(store=store)))
+    assert blueprints[1] == blueprints[2]  # the same chunks
+    uuid = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")  # a container's or view's id
+    first, later = ([(uuid.sub("*", e), n) for e, n in b] for b in blueprints[:2])
+    assert len(first) > 20 and sorted(first) == sorted(later)
+
+
+def test_line_strips_are_built_in_one_conversion_as_rerun_builds_them_one_by_one():
+    """_strips (one Arrow list array from the points and the strips' lengths) equals rerun's own conversion of
+    the strips given one by one."""
+    import rerun as rr
+
+    from nlmpc_mj.loggers.rerun_logger import _strips
+
+    rng = np.random.default_rng(0)
+    lengths = [3, 1, 5, 2]
+    points = rng.normal(size=(sum(lengths), 3))
+    pieces = np.split(points, np.cumsum(lengths)[:-1])
+    want = rr.components.LineStrip3DBatch([p.astype(np.float32) for p in pieces]).as_arrow_array()
+    got = _strips(points, lengths)
+    assert got.type == want.type and got.to_pylist() == want.to_pylist()
 
 
 def test_recording_id_and_properties_name_experiment_seed_and_trial(recorded):

@@ -1,4 +1,5 @@
-"""Recording a run to Rerun: the only module that imports rerun.
+"""Recording a run to Rerun: the one module that records with rerun (nlmpc_mj/viewer/web.py imports it too, only
+to start the web viewer server rerun-sdk embeds).
 
 Layout of the recording (timeline ``sim_time``):
 
@@ -20,6 +21,10 @@ interval only keep references; a flush (every FLUSH_EVERY steps and at the end) 
 sends one chunk per entity in a single send_chunks call, as ``begin`` does with its properties and
 documents. The styles, a model's geometry and the default blueprint do not change between runs: from their
 second use in a process they are sent as chunks made once.
+
+Public rerun-sdk API throughout, but for one function: saving a recording with a blueprint made before
+(:func:`_save_with_blueprint_chunks`, which says why). Line strips are built as Arrow arrays with pyarrow
+(which rerun-sdk itself requires).
 """
 
 from __future__ import annotations
@@ -52,6 +57,8 @@ from nlmpc_mj.result import Metrics
 if TYPE_CHECKING:
     from rerun_loader_mjcf import MJCFLogger
 
+APPLICATION_ID = "nlmpc-mj"
+"""The Rerun application id of every recording (and its blueprint)."""
 TIMELINE = "sim_time"
 FOLLOW = "robot3d/follow"
 """The 3D view's origin: the chassis's x-y on the floor (z = 0), without its rotation."""
@@ -141,7 +148,7 @@ class RerunLogger:
 
     # -- set-up -------------------------------------------------------------------------------
     def begin(self, cfg: ExperimentConfig, reference: Reference, plant: Plant) -> None:
-        rec = rr.RecordingStream("nlmpc-mj", recording_id=recording_id(cfg, self.trial))
+        rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id(cfg, self.trial))
         if self.sink.save is not None:
             _save(rec, self.sink.save, cfg, reference)
         elif self.sink.spawn:
@@ -534,37 +541,53 @@ def _log_estimate_styles(rec: rr.RecordingStream, names: list[str]) -> None:
 def _save(rec: rr.RecordingStream, path: Path, cfg: ExperimentConfig, reference: Reference) -> None:
     """``rec.save(path, default_blueprint=blueprint(cfg, reference))``, with the blueprint made once per layout
     in a process from its second use on and sent as chunks (building it logs about 60 blueprint entries,
-    4-8 ms). Through rerun's bindings: where another rerun version lacks them, the public call."""
+    4-8 ms): :func:`_blueprint_chunks` makes them, :func:`_save_with_blueprint_chunks` saves with them; where
+    that is not possible (another rerun version), the public call."""
     key = _layout(cfg, reference)
     if key not in _BLUEPRINTS:  # the first run of this layout: the public call, and nothing kept
         _BLUEPRINTS[key] = None
         rec.save(path, default_blueprint=blueprint(cfg, reference))
         return
+    chunks = _BLUEPRINTS[key]
+    if chunks is None:
+        chunks = _BLUEPRINTS[key] = _blueprint_chunks(blueprint(cfg, reference))
+    if not _save_with_blueprint_chunks(rec, path, chunks):
+        rec.save(path, default_blueprint=blueprint(cfg, reference))
+
+
+def _blueprint_chunks(layout: rrb.Blueprint) -> list[Chunk]:
+    """A blueprint as the chunks of its blueprint store: saved to a blueprint file, read back (public API)."""
+    with tempfile.TemporaryDirectory(prefix="nlmpc-mj-rrd-") as tmp:
+        file = Path(tmp) / "blueprint.rbl"
+        layout.save(APPLICATION_ID, file)
+        reader = RrdReader(file)
+        (store,) = reader.blueprints()
+        return list(reader.stream(store=store))
+
+
+def _save_with_blueprint_chunks(rec: rr.RecordingStream, path: Path, chunks: list[Chunk]) -> bool:
+    """``rec.save(path)`` with ``chunks`` (:func:`_blueprint_chunks`) as its default blueprint; False, with
+    nothing done, where this rerun version lacks the calls it makes.
+
+    Private rerun API, on purpose and only here: rerun-sdk 0.46 has no public way to give ``save`` (or
+    ``send_blueprint``) a blueprint made before; both take a ``Blueprint`` object and log its entries anew on
+    every call. These are the bindings ``rr.save`` and ``create_in_memory_blueprint`` call themselves
+    (rerun/sinks.py, rerun/blueprint/api.py): a blueprint stream, its in-memory storage, and ``save`` with it.
+    """
     try:
         import rerun_bindings
 
-        chunks = _BLUEPRINTS[key]
-        if chunks is None:
-            from rerun.blueprint.api import create_in_memory_blueprint
-
-            made = create_in_memory_blueprint(application_id="nlmpc-mj", blueprint=blueprint(cfg, reference))
-            with tempfile.TemporaryDirectory(prefix="nlmpc-mj-rrd-") as tmp:
-                file = Path(tmp) / "blueprint.rrd"
-                file.write_bytes(made.drain_as_bytes())
-                reader = RrdReader(file)
-                (store,) = reader.blueprints()
-                chunks = list(reader.stream(store=store))
-            _BLUEPRINTS[key] = chunks
         stream = rr.RecordingStream._from_native(
             rerun_bindings.new_blueprint(
-                application_id="nlmpc-mj", make_default=False, make_thread_default=False, default_enabled=True
+                application_id=APPLICATION_ID, make_default=False, make_thread_default=False, default_enabled=True
             )
         )
         stream.send_chunks(chunks)
         storage = stream.memory_recording().storage
         rerun_bindings.save(path=str(path), default_blueprint=storage, recording=rec.to_native())
     except (AttributeError, ImportError, TypeError, ValueError):  # another rerun version's internals
-        rec.save(path, default_blueprint=blueprint(cfg, reference))
+        return False
+    return True
 
 
 _BLUEPRINTS: dict[tuple, list[Chunk] | None] = {}
@@ -587,7 +610,7 @@ def _static_chunks(key: str, log: Callable[[rr.RecordingStream], None]) -> list[
     if chunks is None:
         with tempfile.TemporaryDirectory(prefix="nlmpc-mj-rrd-") as tmp:
             path = Path(tmp) / "static.rrd"
-            rec = rr.RecordingStream("nlmpc-mj", recording_id="static")
+            rec = rr.RecordingStream(APPLICATION_ID, recording_id="static")
             rec.save(path)
             rec.set_time(TIMELINE, duration=0.0)  # what is not static (a model's primitives) is at t = 0
             log(rec)
@@ -656,7 +679,7 @@ def _strips(points: np.ndarray, lengths: list[int]) -> pa.Array:
     points (one conversion, not one per strip)."""
     offsets = pa.array(np.concatenate([[0], np.cumsum(lengths)]), type=pa.int32())
     inner = Vec3DBatch(np.asarray(points, dtype=np.float32)).as_arrow_array()
-    return pa.ListArray.from_arrays(offsets, inner, type=rr.components.LineStrip3DBatch._ARROW_DATATYPE)
+    return pa.ListArray.from_arrays(offsets, inner, type=rr.components.LineStrip3D.arrow_type())
 
 
 def _palette(n: int) -> list[tuple[int, int, int]]:
