@@ -3,7 +3,7 @@
 Run: python benchmarks/estimator_cost.py [--repeats N] [--json FILE] [--note TEXT] [--solvers]
 
 The stream: the commands of fig. 7 in MuJoCo (10 s, dt 0.2 s; one closed-loop run), each held for 100 plant
-steps of 2 ms; the wheel increments those commands give (odometry.wheel_increments, the nominal geometry),
+steps of 2 ms; the wheel increments those commands give (drive.wheel_increments, the nominal geometry),
 the true pose by odometry.integrate on a robot with a 10% larger right wheel, the encoders read with 0.1
 rad/s of noise and summed into two arcs per sample (10 and 90 steps, as the observer splits a sample when a
 command starts to apply and when the wheels have caught up), and the pose measured with the noise of the
@@ -38,9 +38,10 @@ import numpy as np
 
 from nlmpc_mj import load_config, robot, run_experiment
 from nlmpc_mj.config.schema import ESTIMATED_PARAMETERS, EstimatorConfig
+from nlmpc_mj.drive import wheel_increments
 from nlmpc_mj.estimation.ekf import Ekf
 from nlmpc_mj.estimation.mhe import Mhe
-from nlmpc_mj.estimation.odometry import integrate, pieces, wheel_increments
+from nlmpc_mj.estimation.odometry import integrate, pieces
 from nlmpc_mj.provenance import provenance
 
 WHEEL_RADIUS = robot.describe().wheel_radius

@@ -28,10 +28,10 @@ import casadi as ca
 import numpy as np
 
 from nlmpc_mj.config.schema import QpSolverName
+from nlmpc_mj.controllers.dynamics import casadi_sinc
 from nlmpc_mj.controllers.solvers import nlp_solver
-
-SERIES_BELOW = 0.05
-"""Half-turns below this use the series of sin(a)/a, as :func:`nlmpc_mj.estimation.odometry.integrate`."""
+from nlmpc_mj.drive import ARC_SERIES_BELOW, arc_sinc_series, dead_reckon
+from nlmpc_mj.unicycle import Ops
 
 
 @dataclass(frozen=True)
@@ -118,8 +118,13 @@ class MheLayout:
         return np.concatenate([poses.ravel(), (params if self.walk else params[:1]).ravel()])
 
 
+ARC = Ops(ca.sin, ca.cos, casadi_sinc(arc_sinc_series, ARC_SERIES_BELOW))
+"""The odometry's arcs in CasADi: the series of sin(a)/a below the same half-turn as in floats."""
+
+
 def odometry(pose, sums, scales, radius, track):
-    """:func:`nlmpc_mj.estimation.odometry.integrate`'s end pose in CasADi: the same arcs, the same series.
+    """:func:`nlmpc_mj.estimation.odometry.integrate`'s end pose in CasADi: :func:`nlmpc_mj.drive.dead_reckon`,
+    the same arcs, the same series.
 
     Args:
         pose: Start pose (3).
@@ -128,23 +133,8 @@ def odometry(pose, sums, scales, radius, track):
         radius: Wheel radius [m].
         track: Track width [m].
     """
-    x, y, th = pose[0], pose[1], pose[2]
-    s_l, s_r, s_b = scales[0], scales[1], scales[2]
-    for j in range(sums.shape[0]):
-        p_l, p_r = sums[j, 0], sums[j, 1]
-        dist = 0.5 * radius * (s_l * p_l + s_r * p_r)
-        turn = radius * (s_r * p_r - s_l * p_l) / (track * s_b)
-        a = 0.5 * turn
-        small = ca.fabs(a) < SERIES_BELOW
-        a2 = a * a
-        safe = ca.if_else(small, 1.0, a)  # keeps sin(a)/a's branch finite (and its derivative) at a = 0
-        k = ca.if_else(small, 1.0 - a2 * (1.0 / 6.0 - a2 / 120.0), ca.sin(safe) / safe)
-        mid = th + a
-        chord = dist * k
-        x = x + chord * ca.cos(mid)
-        y = y + chord * ca.sin(mid)
-        th = th + turn
-    return ca.vertcat(x, y, th)
+    rows = [(sums[j, 0], sums[j, 1]) for j in range(sums.shape[0])]
+    return ca.vertcat(*dead_reckon(ARC, (pose[0], pose[1], pose[2]), rows, scales, radius, track))
 
 
 @dataclass(frozen=True)

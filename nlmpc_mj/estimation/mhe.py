@@ -19,8 +19,9 @@ import numpy as np
 from nlmpc_mj.config.schema import ESTIMATED_PARAMETERS, EstimatorConfig, QpSolverName
 from nlmpc_mj.controllers.mhe_nlp import QP_SOLVER, MheLayout, sample_function
 from nlmpc_mj.controllers.solvers import BufferedCall, succeeded
+from nlmpc_mj.drive import NOMINAL_SCALES
 from nlmpc_mj.estimation.ekf import GATE, wrap
-from nlmpc_mj.estimation.odometry import NOMINAL_SCALES, integrate
+from nlmpc_mj.estimation.odometry import integrate
 from nlmpc_mj.estimation.state import PoseAndScales
 
 ARCS = 3

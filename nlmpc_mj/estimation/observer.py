@@ -17,8 +17,10 @@ from typing import Protocol
 import numpy as np
 
 from nlmpc_mj.config.schema import ESTIMATED_PARAMETERS, ExperimentConfig
+from nlmpc_mj.drive import NOMINAL_SCALES, input_map
 from nlmpc_mj.estimation.ekf import Ekf
-from nlmpc_mj.estimation.odometry import NOMINAL_SCALES, arc, input_map, integrate, pieces
+from nlmpc_mj.estimation.odometry import integrate, pieces
+from nlmpc_mj.unicycle import exact_step_scalar
 
 SETTLE_TIME = 0.02
 """[s] after a command starts to apply at which odometry starts a new arc: about two time constants of the
@@ -108,7 +110,7 @@ class Observer:
         return self.filter.scales if self.filter is not None else NOMINAL_SCALES.copy()
 
     def input_map(self) -> np.ndarray:
-        """The commanded-to-achieved (u, w) map of the estimated robot (:func:`.odometry.input_map`)."""
+        """The commanded-to-achieved (u, w) map of the estimated robot (:func:`nlmpc_mj.drive.input_map`)."""
         return input_map(self.scales(), self.track)
 
     def update(self, step: int, measured: np.ndarray, increments: np.ndarray) -> Estimate:
@@ -131,7 +133,7 @@ class Observer:
         if self.compensate:
             state = self._forward(state, target, step)
             if self.measured_compute and self.last_solve > 0:
-                state = arc(state, self.input_map() @ self._command_at(step), self.last_solve)
+                state = exact_step_scalar(state, self.input_map() @ self._command_at(step), self.last_solve)
         self._forget_before(target)
         names = [ESTIMATED_PARAMETERS[i] for i in (self.filter.estimated if self.filter else [])]
         values = self.scales()
@@ -158,7 +160,7 @@ class Observer:
         if self.filter is not None:
             return integrate(pose, self._arcs(start, end)[0], self.scales(), self.radius, self.track).pose
         for begin, stop, command in self._pieces(start, end):
-            pose = arc(pose, command, (stop - begin) * self.h)
+            pose = exact_step_scalar(pose, command, (stop - begin) * self.h)
         return pose
 
     def _arcs(self, start: int, end: int) -> tuple[np.ndarray, np.ndarray]:

@@ -1,10 +1,11 @@
-"""Differential-drive odometry: wheel-angle increments to pose, with the model's scale parameters.
+"""Differential-drive odometry: wheel-angle increments to pose, with the model's scale parameters, and its
+derivatives (for the EKF).
 
 The parameters are the mismatch keys' ratios, true / nominal: ``s = (sL, sR, sB)`` for the left and right
-wheel radius and the track width. A wheel turning by ``phi`` [rad] rolls ``r s phi`` [m]; the chassis
-then moves ``(dR + dL) / 2`` along an arc and turns ``(dR - dL) / (b sB)``. The increments come per plant
-step and are summed over runs in which the wheel speeds are nearly constant (between command changes,
-:func:`pieces`); each run is one arc, exact for constant wheel speeds.
+wheel radius and the track width; the robot's kinematics (what an arc of wheel rolls does) are
+:mod:`nlmpc_mj.drive`'s. The increments come per plant step and are summed over runs in which the wheel
+speeds are nearly constant (between command changes, :func:`pieces`); each run is one arc, exact for
+constant wheel speeds.
 """
 
 from __future__ import annotations
@@ -14,31 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-NOMINAL_SCALES = np.ones(3)
-"""(sL, sR, sB) of the nominal robot."""
-
-
-def input_map(scales: np.ndarray, track: float) -> np.ndarray:
-    """The 2x2 map from a commanded (u, w) to the achieved one, for a robot of scales (sL, sR, sB).
-
-    The command becomes wheel speeds with the nominal radius r and track b, wL = (u - b w / 2) / r and
-    wR = (u + b w / 2) / r; the wheels then roll r sL wL and r sR wR, so
-    u' = (sR + sL) / 2 u + (sR - sL) b / 4 w and w' = (sR - sL) / (b sB) u + (sR + sL) / (2 sB) w.
-    """
-    s_l, s_r, s_b = (float(v) for v in scales)
-    return np.array(
-        [
-            [(s_r + s_l) / 2, (s_r - s_l) * track / 4],
-            [(s_r - s_l) / (track * s_b), (s_r + s_l) / (2 * s_b)],
-        ]
-    )
-
-
-def wheel_increments(commands: np.ndarray, radius: float, track: float, timestep: float) -> np.ndarray:
-    """Wheel-angle increments [rad] per step, shape (n, 2) (left, right), of commands (n, 2) [u, w] held
-    for ``timestep`` [s] each, with the nominal radius and track: what ideal encoders read."""
-    u, w = commands[:, 0], commands[:, 1]
-    return np.column_stack([(u - 0.5 * track * w), (u + 0.5 * track * w)]) * (timestep / radius)
+from nlmpc_mj.drive import ARC_SCALAR, ARC_SERIES_BELOW, arc_motion
+from nlmpc_mj.unicycle import arc
 
 
 def pieces(increments: np.ndarray, splits: list[int]) -> np.ndarray:
@@ -83,20 +61,17 @@ def integrate(
     d_wheels = []
     x0, y0 = x, y
     for p_l, p_r in sums.tolist():
-        dist = 0.5 * r * (s_l * p_l + s_r * p_r)
-        turn = r * (s_r * p_r - s_l * p_l) / b_s
-        a = 0.5 * turn
-        if abs(a) < 0.05:  # sin(a)/a and its derivative by their series (exact to 3e-12 here)
-            a2 = a * a
-            k = 1.0 - a2 * (1.0 / 6.0 - a2 / 120.0)
-            dk = a * (a2 / 60.0 - 1.0 / 6.0)  # d k / d turn
-        else:
-            k = math.sin(a) / a
-            dk = 0.5 * (a * math.cos(a) - math.sin(a)) / (a * a)
-        mid = th + a
-        c, s = math.cos(mid), math.sin(mid)
-        chord = dist * k
+        dist, turn = arc_motion(p_l, p_r, (s_l, s_r, s_b), r, track)
         if derivatives:
+            a = 0.5 * turn
+            k = ARC_SCALAR.sinc(a)
+            if abs(a) < ARC_SERIES_BELOW:  # d k / d turn by its series, as k (no cancellation near a = 0)
+                dk = a * (a * a / 60.0 - 1.0 / 6.0)
+            else:
+                dk = 0.5 * (a * math.cos(a) - math.sin(a)) / (a * a)
+            mid = th + a
+            c, s = math.cos(mid), math.sin(mid)
+            chord = dist * k
             d_dist = (0.5 * r * p_l, 0.5 * r * p_r, 0.0)
             d_turn = (-r * p_l / b_s, r * p_r / b_s, -turn / s_b)
             for j in range(3):
@@ -105,7 +80,7 @@ def integrate(
                 d_scales[0][j] += d_chord * c - chord * s * d_mid
                 d_scales[1][j] += d_chord * s + chord * c * d_mid
                 d_scales[2][j] += d_turn[j]
-        if derivatives:  # the arc's own sensitivity to its wheel sums
+            # The arc's own sensitivity to its wheel sums.
             w_dist = (0.5 * r * s_l, 0.5 * r * s_r)
             w_turn = (-r * s_l / b_s, r * s_r / b_s)
             rows: list[list[float]] = [[], [], []]
@@ -115,18 +90,6 @@ def integrate(
                 rows[1].append(d_chord * s + chord * c * 0.5 * w_turn[j])
                 rows[2].append(w_turn[j])
             d_wheels.append(rows)
-        x += chord * c
-        y += chord * s
-        th += turn
+        x, y, th = arc(ARC_SCALAR, (x, y, th), dist, 0.5 * turn, turn)
     wheels = np.array(d_wheels) if d_wheels else np.zeros((0, 3, 2))
     return Motion(np.array([x, y, th]), np.array([y0 - y, x - x0, 1.0]), np.array(d_scales), wheels)
-
-
-def arc(pose: np.ndarray, command: np.ndarray, duration: float) -> np.ndarray:
-    """The exact unicycle pose after ``duration`` [s] of a held command [u, w] (for predicting forward)."""
-    x, y, th = (float(v) for v in pose)
-    u, w = float(command[0]), float(command[1])
-    half = 0.5 * w * duration
-    sinc = 1.0 - half * half / 6.0 if abs(half) < 1e-4 else math.sin(half) / half
-    d = u * duration * sinc
-    return np.array([x + d * math.cos(th + half), y + d * math.sin(th + half), th + 2.0 * half])

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nlmpc_mj.estimation.odometry import NOMINAL_SCALES
+from nlmpc_mj.drive import NOMINAL_SCALES
 
 
 class PoseAndScales:

@@ -8,7 +8,7 @@ import numpy as np
 
 from nlmpc_mj import robot, unicycle
 from nlmpc_mj.config.schema import ExperimentConfig
-from nlmpc_mj.estimation.odometry import input_map, wheel_increments
+from nlmpc_mj.drive import input_map, wheel_increments
 from nlmpc_mj.plants.base import PlantMetrics, decimate
 from nlmpc_mj.plants.sensor import Encoders, Sensor
 
@@ -21,7 +21,7 @@ class KinematicPlant:
 
     The wheel-radius and track-width mismatch act exactly: a command turns into wheel speeds through the
     robot's nominal radius and track, and the true wheels roll them into (u, w) through
-    :func:`nlmpc_mj.estimation.odometry.input_map`. The encoders read those wheel speeds, with
+    :func:`nlmpc_mj.drive.input_map`. The encoders read those wheel speeds, with
     ``encoder_noise_std`` per step.
 
     Args:

@@ -5,10 +5,9 @@ import numpy as np
 import pytest
 from test_dynamic_model import ACCEL, X0, ramp_rollout
 
-from nlmpc_mj import load_config, robot, unicycle
+from nlmpc_mj import drive, load_config, robot, unicycle
 from nlmpc_mj.config.schema import ControllerConfig
 from nlmpc_mj.controllers.nlmpc import Nlmpc
-from nlmpc_mj.estimation import odometry
 from nlmpc_mj.loggers import NullLogger
 from nlmpc_mj.loop import simulate
 from nlmpc_mj.plants import make_plant
@@ -20,7 +19,7 @@ DESC = robot.describe()
 
 
 def input_map(left: float = 1.0, right: float = 1.0, track: float = 1.0) -> np.ndarray:
-    return odometry.input_map(np.array([left, right, track]), DESC.track_width)
+    return drive.input_map(np.array([left, right, track]), DESC.track_width)
 
 
 def by_wheels(command, left, right, track):

@@ -26,7 +26,8 @@ def at_rest(estimator, cfg, samples: int, steps: int, heading: float, h: float, 
 def drive_with_exact_measurements(estimator, truth, radius: float, track: float, h: float, samples: int = 200):
     """Drive a robot of scales ``truth`` with random held commands (100 steps of ``h`` each), its nominal
     encoders into ``estimator`` and its exact pose as the measurement; return the estimator."""
-    from nlmpc_mj.estimation.odometry import integrate, pieces, wheel_increments
+    from nlmpc_mj.drive import wheel_increments
+    from nlmpc_mj.estimation.odometry import integrate, pieces
 
     pose = np.zeros(3)
     rng = np.random.default_rng(2)

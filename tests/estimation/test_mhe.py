@@ -11,9 +11,10 @@ from scipy.optimize import least_squares
 
 from nlmpc_mj.config.schema import ESTIMATED_PARAMETERS, EstimatorConfig
 from nlmpc_mj.controllers.mhe_nlp import MheLayout, build_mhe, odometry
+from nlmpc_mj.drive import wheel_increments
 from nlmpc_mj.estimation.ekf import Ekf
 from nlmpc_mj.estimation.mhe import Mhe
-from nlmpc_mj.estimation.odometry import integrate, pieces, wheel_increments
+from nlmpc_mj.estimation.odometry import integrate, pieces
 
 R, B, H = 0.035, 0.15, 0.002
 SCALES = ESTIMATED_PARAMETERS

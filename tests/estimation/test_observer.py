@@ -60,7 +60,7 @@ def test_with_measured_computation_delay_it_plans_from_where_the_input_applies()
     """After a solve of 0.05 s, the next state is predicted on over 0.05 s with the input that holds
     meanwhile: the exact unicycle arc of that input from the delay-compensated pose."""
     from nlmpc_mj.estimation.observer import Observer
-    from nlmpc_mj.estimation.odometry import arc
+    from nlmpc_mj.unicycle import exact_step_scalar as arc
 
     cfg = load_config(
         "paper/fig07_exponential",

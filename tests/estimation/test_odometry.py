@@ -1,11 +1,11 @@
-"""Odometry: dead reckoning against the exact unicycle, its derivatives against finite differences, and the
-input map against the wheels' kinematics."""
+"""Odometry: dead reckoning against the exact unicycle, and its derivatives against finite differences."""
 
 import numpy as np
 import pytest
 
 from nlmpc_mj import unicycle
-from nlmpc_mj.estimation.odometry import arc, input_map, integrate, pieces, wheel_increments
+from nlmpc_mj.drive import wheel_increments
+from nlmpc_mj.estimation.odometry import integrate, pieces
 
 R, B, H = 0.035, 0.15, 0.002
 
@@ -18,8 +18,8 @@ def test_dead_reckoning_matches_the_exact_unicycle():
     end = integrate(pose, pieces(inc, [60]), np.ones(3), R, B).pose
     exact = unicycle.rollout(pose, commands, H)[-1]
     assert end == pytest.approx(exact, abs=1e-12)
-    middle = arc(pose, commands[0], 60 * H)
-    assert arc(middle, commands[-1], 40 * H) == pytest.approx(exact, abs=1e-12)
+    middle = unicycle.exact_step_scalar(pose, commands[0], 60 * H)
+    assert unicycle.exact_step_scalar(middle, commands[-1], 40 * H) == pytest.approx(exact, abs=1e-12)
 
 
 def test_the_derivatives_are_the_finite_differences():
@@ -42,14 +42,3 @@ def test_the_derivatives_are_the_finite_differences():
         fd = (integrate(pose, last, scales, R, B).pose - motion.pose) / eps
         assert motion.d_wheels[-1][:, j] == pytest.approx(fd, rel=1e-5, abs=1e-8)
         last[-1, j] -= eps
-
-
-def test_the_input_map_is_what_scaled_wheels_do():
-    """A command through nominal wheels, rolled by wheels of the true radii and track: the map's (u, w)."""
-    scales = np.array([0.95, 1.1, 1.2])
-    command = np.array([0.5, 1.5])
-    left, right = wheel_increments(command[None], R, B, 1.0)[0]
-    u = 0.5 * R * (scales[0] * left + scales[1] * right)
-    w = R * (scales[1] * right - scales[0] * left) / (B * scales[2])
-    assert input_map(scales, B) @ command == pytest.approx([u, w], rel=1e-12)
-    assert input_map(np.ones(3), B) == pytest.approx(np.eye(2))
