@@ -47,6 +47,20 @@ def test_an_arc_is_the_unicycle_held_at_its_wheel_speeds():
     )
 
 
+def test_the_odometry_and_the_arcs_are_one_definition():
+    """odometry.integrate's pose is dead_reckon's in floats, to the bit, turns from zero to over a radian."""
+    from nlmpc_mj.estimation.odometry import integrate
+
+    rng = np.random.default_rng(3)
+    sums = rng.normal(3.0, 2.0, (6, 2))
+    sums[0] = [1.0, 1.0]
+    sums[1] = [1.0, 1.0 + 1e-6]
+    scales = np.array([1.02, 0.97, 1.1])
+    for derivatives in (False, True):
+        pose = integrate(np.array([0.1, 0.2, 0.3]), sums, scales, R, B, derivatives=derivatives).pose
+        assert tuple(pose) == dead_reckon(ARC_SCALAR, (0.1, 0.2, 0.3), sums.tolist(), scales, R, B)
+
+
 @pytest.mark.parametrize("a", [0.0, 1e-9, -1e-4, 0.01, -0.0499, 0.0501, 0.3, -1.2])
 def test_the_arcs_sinc_is_sin_a_over_a_on_both_sides_of_its_series(a):
     expected = 1.0 if a == 0.0 else math.sin(a) / a

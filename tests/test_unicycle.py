@@ -1,4 +1,5 @@
-"""The NumPy unicycle: the exact step against independent solutions."""
+"""The unicycle's one definition: the exact step against independent solutions, its float and NumPy evaluations
+against each other, RK4 and the dynamic extension against the exact step."""
 
 import numpy as np
 import pytest
@@ -53,3 +54,33 @@ def test_steps_compose():
 def test_theta_is_not_wrapped():
     end = unicycle.rollout(np.zeros(3), np.tile([0.1, 3.0], (10, 1)), 1.0)[-1]
     assert end[2] == pytest.approx(30.0)
+
+
+def test_the_float_evaluation_is_the_numpy_one_down_to_zero_turn_rate():
+    """exact_step_scalar (math's sin and cos, a series below the switch) against exact_step (np.sinc)."""
+    rng = np.random.default_rng(8)
+    states = rng.uniform(-4.0, 4.0, (200, 3))
+    commands = np.column_stack([rng.uniform(-2, 2, 200), rng.uniform(-3, 3, 200)])
+    commands[:6, 1] = [0.0, 1e-14, -1e-9, unicycle.SERIES_BELOW / 0.1, -0.99e-3, 1.01e-3]
+    got = np.array([unicycle.exact_step_scalar(s, c, 0.2) for s, c in zip(states, commands, strict=True)])
+    assert np.max(np.abs(got - unicycle.exact_step(states, commands, 0.2))) <= 1e-14
+
+
+def test_rk4_of_the_definition_converges_to_its_exact_step():
+    """The NumPy RK4 step at 4 substeps is within 1e-6 of the exact step, and 16 substeps is 4^4 closer."""
+    state, command = (0.3, -0.2, 1.1), (2.0, 3.0)
+    exact = unicycle.exact_step(np.array(state), np.array(command), 0.2)
+    coarse = np.abs(np.array(unicycle.rk4_step(unicycle.NUMPY, state, command, 0.2, 4)) - exact).max()
+    fine = np.abs(np.array(unicycle.rk4_step(unicycle.NUMPY, state, command, 0.2, 16)) - exact).max()
+    assert coarse <= 1e-6
+    assert fine == pytest.approx(coarse / 4**4, rel=0.1)
+
+
+def test_a_ramp_with_no_acceleration_is_the_held_step():
+    """The dynamic extension's step with a = alpha = 0: the held step (quadrature of a held input)."""
+    state, velocity = (0.3, -0.2, 1.1), (1.5, -2.0)
+    held = unicycle.exact_step(np.array(state), np.array(velocity), 0.2)
+    assert unicycle.ramp_exact(unicycle.NUMPY, state, velocity, (0.0, 0.0), 0.2) == pytest.approx(held, abs=1e-13)
+    assert unicycle.ramp_rk4(unicycle.NUMPY, state, velocity, (0.0, 0.0), 0.2, 4) == pytest.approx(
+        unicycle.rk4_step(unicycle.NUMPY, state, velocity, 0.2, 4), abs=1e-15
+    )
