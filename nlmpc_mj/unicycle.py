@@ -79,23 +79,27 @@ def rate(ops: Ops, pose: Sequence[Any], velocity: Sequence[Any]) -> Pose:
     return (velocity[0] * ops.cos(pose[2]), velocity[0] * ops.sin(pose[2]), velocity[1])
 
 
-def arc(ops: Ops, pose: Sequence[Any], distance: Any, half: Any, turn: Any) -> Pose:
+def arc(ops: Ops, pose: Sequence[Any], distance: Any, half: Any, turn: Any, *, shared_midpoint: bool = True) -> Pose:
     """The pose after an arc of length ``distance`` [m] turning by ``turn`` [rad]: its chord, distance
-    sinc(turn / 2), points along the heading halfway through it.
+    sinc(turn / 2), points along the heading halfway through it, theta + turn / 2.
 
-    ``half`` is turn / 2, given with it so that each caller keeps the expression it is formed by (w h / 2 of a
-    held input, T / 2 of the wheels' turn): the same number either way, but CasADi differentiates the graph as
-    written, and the NLP's derivatives (and so its round-off) follow the graph.
+    The numbers are the same however the arc's inputs are formed, but CasADi differentiates its graph as
+    written, and a solver's derivatives, compiled code and round-off follow the graph. So each caller keeps
+    the graph its results were computed with: ``half`` is given beside ``turn`` (w h / 2 of a held input,
+    T / 2 of the wheels' turn), and ``shared_midpoint`` says whether the halfway heading is one expression
+    (the odometry's) or one for the cosine and one for the sine (the held step's).
     """
     d = distance * ops.sinc(half)
-    return (pose[0] + d * ops.cos(pose[2] + half), pose[1] + d * ops.sin(pose[2] + half), pose[2] + turn)
+    mid = pose[2] + half
+    mid_y = mid if shared_midpoint else pose[2] + half
+    return (pose[0] + d * ops.cos(mid), pose[1] + d * ops.sin(mid_y), pose[2] + turn)
 
 
 def held_step(ops: Ops, pose: Sequence[Any], velocity: Sequence[Any], h: Any) -> Pose:
     """The exact pose after ``h`` [s] with the velocity held (zero-order hold): the arc of length u h turning
     by w h, x+ = x + u h sinc(w h / 2) cos(th + w h / 2) (and sin for y), regular at w = 0."""
     half = 0.5 * velocity[1] * h
-    return arc(ops, pose, velocity[0] * h, half, 2 * half)
+    return arc(ops, pose, velocity[0] * h, half, 2 * half, shared_midpoint=False)
 
 
 def rk4(field: Callable[[tuple[Any, ...]], tuple[Any, ...]], z: Sequence[Any], h: float, substeps: int) -> tuple:
