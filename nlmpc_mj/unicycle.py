@@ -79,9 +79,12 @@ def rate(ops: Ops, pose: Sequence[Any], velocity: Sequence[Any]) -> Pose:
     return (velocity[0] * ops.cos(pose[2]), velocity[0] * ops.sin(pose[2]), velocity[1])
 
 
-def arc(ops: Ops, pose: Sequence[Any], distance: Any, half: Any, turn: Any, *, shared_midpoint: bool = True) -> Pose:
-    """The pose after an arc of length ``distance`` [m] turning by ``turn`` [rad]: its chord, distance
-    sinc(turn / 2), points along the heading halfway through it, theta + turn / 2.
+def arc_and_terms(
+    ops: Ops, pose: Sequence[Any], distance: Any, half: Any, turn: Any, *, shared_midpoint: bool = True
+) -> tuple[Pose, tuple[Any, Any, Any]]:
+    """The pose after an arc of length ``distance`` [m] turning by ``turn`` [rad], and its terms
+    (sinc(turn / 2), and the cosine and sine of the heading halfway, theta + turn / 2), for a caller that
+    differentiates by hand: the chord, distance sinc(turn / 2), points along the heading halfway.
 
     The numbers are the same however the arc's inputs are formed, but CasADi differentiates its graph as
     written, and a solver's derivatives, compiled code and round-off follow the graph. So each caller keeps
@@ -89,10 +92,15 @@ def arc(ops: Ops, pose: Sequence[Any], distance: Any, half: Any, turn: Any, *, s
     T / 2 of the wheels' turn), and ``shared_midpoint`` says whether the halfway heading is one expression
     (the odometry's) or one for the cosine and one for the sine (the held step's).
     """
-    d = distance * ops.sinc(half)
     mid = pose[2] + half
-    mid_y = mid if shared_midpoint else pose[2] + half
-    return (pose[0] + d * ops.cos(mid), pose[1] + d * ops.sin(mid_y), pose[2] + turn)
+    k, c, s = ops.sinc(half), ops.cos(mid), ops.sin(mid if shared_midpoint else pose[2] + half)
+    d = distance * k
+    return (pose[0] + d * c, pose[1] + d * s, pose[2] + turn), (k, c, s)
+
+
+def arc(ops: Ops, pose: Sequence[Any], distance: Any, half: Any, turn: Any, *, shared_midpoint: bool = True) -> Pose:
+    """:func:`arc_and_terms`' pose."""
+    return arc_and_terms(ops, pose, distance, half, turn, shared_midpoint=shared_midpoint)[0]
 
 
 def held_step(ops: Ops, pose: Sequence[Any], velocity: Sequence[Any], h: Any) -> Pose:

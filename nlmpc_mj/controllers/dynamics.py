@@ -47,11 +47,6 @@ def _vector(parts: tuple[ca.SX, ...]) -> ca.SX:
     return ca.vertcat(*parts)  # typed parts: vertcat's stubs give Sparsity for a starred call of Any
 
 
-def continuous(x: ca.SX, u: ca.SX) -> ca.SX:
-    """x' = [u cos th, u sin th, w]."""
-    return _vector(unicycle.rate(CASADI, _parts(x, 3), _parts(u, 2)))
-
-
 def exact_step(x: ca.SX, u: ca.SX, h: float) -> ca.SX:
     """The exact solution after ``h`` [s] with the input held; regular at w = 0."""
     return _vector(unicycle.held_step(CASADI, _parts(x, 3), _parts(u, 2), h))

@@ -33,6 +33,9 @@ from nlmpc_mj.controllers.solvers import nlp_solver
 from nlmpc_mj.drive import ARC_SERIES_BELOW, arc_sinc_series, dead_reckon
 from nlmpc_mj.unicycle import Ops
 
+ARC = Ops(ca.sin, ca.cos, casadi_sinc(arc_sinc_series, ARC_SERIES_BELOW))
+"""The odometry's arcs in CasADi: the series of sin(a)/a below the same half-turn as in floats."""
+
 
 @dataclass(frozen=True)
 class MheLayout:
@@ -116,10 +119,6 @@ class MheLayout:
     def join(self, poses: np.ndarray, params: np.ndarray) -> np.ndarray:
         """The decision vector of poses (nodes, 3) and parameters (nodes, n_par) (the first set if shared)."""
         return np.concatenate([poses.ravel(), (params if self.walk else params[:1]).ravel()])
-
-
-ARC = Ops(ca.sin, ca.cos, casadi_sinc(arc_sinc_series, ARC_SERIES_BELOW))
-"""The odometry's arcs in CasADi: the series of sin(a)/a below the same half-turn as in floats."""
 
 
 def odometry(pose, sums, scales, radius, track):

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from nlmpc_mj.drive import ARC_SCALAR, ARC_SERIES_BELOW, arc_motion
-from nlmpc_mj.unicycle import arc
+from nlmpc_mj.unicycle import arc_and_terms
 
 
 def pieces(increments: np.ndarray, splits: list[int]) -> np.ndarray:
@@ -56,21 +56,21 @@ def integrate(
     """
     s_l, s_r, s_b = (float(v) for v in scales)
     x, y, th = (float(v) for v in pose)
-    r, b_s = radius, track * s_b
+    r, b_s, scales_ = radius, track * s_b, (s_l, s_r, s_b)
     d_scales = [[0.0] * 3 for _ in range(3)]  # d (x, y, th) / d (sL, sR, sB), accumulated
     d_wheels = []
+    w_dist = (0.5 * r * s_l, 0.5 * r * s_r)  # d (distance, turn) / d (left, right) wheel sum
+    w_turn = (-r * s_l / b_s, r * s_r / b_s)
     x0, y0 = x, y
     for p_l, p_r in sums.tolist():
-        dist, turn = arc_motion(p_l, p_r, (s_l, s_r, s_b), r, track)
+        dist, turn = arc_motion(p_l, p_r, scales_, r, track)
+        a = 0.5 * turn
+        end, (k, c, s) = arc_and_terms(ARC_SCALAR, (x, y, th), dist, a, turn)
         if derivatives:
-            a = 0.5 * turn
-            k = ARC_SCALAR.sinc(a)
             if abs(a) < ARC_SERIES_BELOW:  # d k / d turn by its series, as k (no cancellation near a = 0)
                 dk = a * (a * a / 60.0 - 1.0 / 6.0)
             else:
                 dk = 0.5 * (a * math.cos(a) - math.sin(a)) / (a * a)
-            mid = th + a
-            c, s = math.cos(mid), math.sin(mid)
             chord = dist * k
             d_dist = (0.5 * r * p_l, 0.5 * r * p_r, 0.0)
             d_turn = (-r * p_l / b_s, r * p_r / b_s, -turn / s_b)
@@ -81,15 +81,15 @@ def integrate(
                 d_scales[1][j] += d_chord * s + chord * c * d_mid
                 d_scales[2][j] += d_turn[j]
             # The arc's own sensitivity to its wheel sums.
-            w_dist = (0.5 * r * s_l, 0.5 * r * s_r)
-            w_turn = (-r * s_l / b_s, r * s_r / b_s)
-            rows: list[list[float]] = [[], [], []]
-            for j in range(2):
-                d_chord = k * w_dist[j] + dist * dk * w_turn[j]
-                rows[0].append(d_chord * c - chord * s * 0.5 * w_turn[j])
-                rows[1].append(d_chord * s + chord * c * 0.5 * w_turn[j])
-                rows[2].append(w_turn[j])
-            d_wheels.append(rows)
-        x, y, th = arc(ARC_SCALAR, (x, y, th), dist, 0.5 * turn, turn)
+            left = k * w_dist[0] + dist * dk * w_turn[0]  # d chord / d wheel sum
+            right = k * w_dist[1] + dist * dk * w_turn[1]
+            d_wheels.append(
+                [
+                    [left * c - chord * s * 0.5 * w_turn[0], right * c - chord * s * 0.5 * w_turn[1]],
+                    [left * s + chord * c * 0.5 * w_turn[0], right * s + chord * c * 0.5 * w_turn[1]],
+                    list(w_turn),
+                ]
+            )
+        x, y, th = end
     wheels = np.array(d_wheels) if d_wheels else np.zeros((0, 3, 2))
     return Motion(np.array([x, y, th]), np.array([y0 - y, x - x0, 1.0]), np.array(d_scales), wheels)
