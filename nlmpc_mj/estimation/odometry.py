@@ -56,14 +56,14 @@ def integrate(
     """
     s_l, s_r, s_b = (float(v) for v in scales)
     x, y, th = (float(v) for v in pose)
-    r, b_s, scales_ = radius, track * s_b, (s_l, s_r, s_b)
+    r, b_s, wheel_scales = radius, track * s_b, (s_l, s_r, s_b)
     d_scales = [[0.0] * 3 for _ in range(3)]  # d (x, y, th) / d (sL, sR, sB), accumulated
     d_wheels = []
     w_dist = (0.5 * r * s_l, 0.5 * r * s_r)  # d (distance, turn) / d (left, right) wheel sum
     w_turn = (-r * s_l / b_s, r * s_r / b_s)
     x0, y0 = x, y
     for p_l, p_r in sums.tolist():
-        dist, turn = arc_motion(p_l, p_r, scales_, r, track)
+        dist, turn = arc_motion(p_l, p_r, wheel_scales, r, track)
         a = 0.5 * turn
         end, (k, c, s) = arc_and_terms(ARC_SCALAR, (x, y, th), dist, a, turn)
         if derivatives:
