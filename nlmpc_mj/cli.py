@@ -292,7 +292,7 @@ def _run(args: argparse.Namespace) -> int:
     from nlmpc_mj.config.load import load_config
     from nlmpc_mj.loop import run_experiment
     from nlmpc_mj.metrics import warnings_line
-    from nlmpc_mj.outputs.files import prepare_output_dir, prepare_output_file, write_outputs
+    from nlmpc_mj.outputs.files import ERROR_FILE, prepare_output_dir, prepare_output_file, write_outputs
 
     if args.no_rrd and (args.save is not None or args.spawn or args.connect):
         raise ConfigError("--no-rrd", "", "contradicts --save, --spawn and --connect; give one or the other")
@@ -319,7 +319,10 @@ def _run(args: argparse.Namespace) -> int:
         f"{m['final_position_error']:.2e} m, heading error {m['final_heading_error']:.2e} rad, "
         f"solver failures {m['solver_failures']}, real-time factor {m['real_time_factor']:.1f}"
     )
-    if m["failure_reason"]:
+    if m["status"] == "error":  # one line, the traceback (of an unexpected exception) in error.txt
+        kept = f" (traceback in {out / ERROR_FILE})" if result.traceback is not None else ""
+        print(f"error: {m['failure_reason']}{kept}", file=sys.stderr)
+    elif m["failure_reason"]:
         print(f"ended early: {m['failure_reason']}")
     line = warnings_line(m["warnings"])
     if line is not None:  # the solver's and MuJoCo's warnings, counted: one line, not one per occurrence

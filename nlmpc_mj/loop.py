@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -10,7 +11,8 @@ import numpy as np
 
 from nlmpc_mj.config.load import config_to_dict
 from nlmpc_mj.config.schema import ExperimentConfig
-from nlmpc_mj.controllers import Controller, make_controller
+from nlmpc_mj.controllers import CONTROLLERS, Controller, make_controller
+from nlmpc_mj.controllers.base import ControllerOutputError, check_output
 from nlmpc_mj.estimation import make_observer
 from nlmpc_mj.loggers import Logger, NullLogger
 from nlmpc_mj.metrics import compute_metrics, estimation_metrics, run_warnings
@@ -47,76 +49,80 @@ def simulate(
 ) -> Result:
     """Drive ``plant`` with ``controller`` for ``cfg.duration`` and collect the result.
 
-    The controller samples every ``cfg.control_dt`` and its input is held in between; the plant
-    reports poses at its own timestep, which the metrics integrate.
+    The controller samples every ``cfg.control_dt`` and its input is held in between (:class:`SampleHold`);
+    the plant reports poses at its own timestep, which the metrics integrate.
+
+    Every ``compute`` result is checked (:func:`~nlmpc_mj.controllers.base.check_output`): a pair, the input
+    of shape (2,) and finite, the record a SolveRecord or None. A violation ends the run at that sample (not
+    applied) with status "error" and a one-line reason naming the controller, the sample and the problem. A
+    plug-in's input outside the bounds is clipped to them and counted (``inputs_clipped``); a shipped
+    controller's is applied as it is (the paper's unsaturated feedback laws) and counted by
+    ``input_bound_violations``. Any other exception also ends the run as "error", its traceback kept in
+    ``Result.traceback`` (``error.txt`` beside metrics.json).
 
     The metrics' ``time_split`` divides the run's wall time [s] into "physics" (the plant's apply and
     advance, with its per-step state copies and statistics), "solver" (``controller.compute``) and
     "other" (measuring, logging, bookkeeping); for a plant that reports it (``step_time``),
     "physics_step" is the part of "physics" spent inside the simulator's own stepping.
     """
-    h = plant.timestep
     observer = make_observer(cfg)
-    every = round(cfg.control_dt / h)
+    hold = SampleHold(plant, cfg.control_dt, cfg.plant.mismatch.computation_delay, logger)
     samples = round(cfg.duration / cfg.control_dt)
     control = ControlTrace()
     times: list[np.ndarray] = [np.zeros(1)]
     poses: list[np.ndarray] = [plant.pose()[None, :]]
-    status, reason = "completed", None
-    delay = cfg.plant.mismatch.computation_delay
-    overruns = 0
-    physics = solver = 0.0
+    status, reason, trace = "completed", None, None
+    solver = 0.0
+    lower, upper = np.array(cfg.controller.input_lower), np.array(cfg.controller.input_upper)
+    clip = cfg.controller.type not in CONTROLLERS.shipped()
+    clipped = 0
     step_time = plant.step_time
     start = time.perf_counter()
     try:
         logger.begin(cfg, reference, plant)  # set-up, like building plant and controller: not timed
         start = time.perf_counter()
         for k in range(samples):
-            t = k * every * h
+            t = hold.time(k)
             if should_stop is not None and should_stop():
                 raise KeyboardInterrupt
             measured = plant.measure()
             increments = plant.odometry()
             seen = measured
             if observer is not None:
-                estimate = observer.update(k * every, measured, increments)
+                estimate = observer.update(k * hold.every, measured, increments)
                 control.estimates.append(estimate)
                 logger.estimate(t, measured, estimate)
                 seen = estimate.state
                 if observer.adapts:
                     adapt(controller, observer.input_map())
             solve_start = time.perf_counter()
-            command, record = controller.compute(t, seen)
+            output = controller.compute(t, seen)
             solve_time = time.perf_counter() - solve_start
             solver += solve_time
-            lag = _NO_LAG if delay == 0 else delay_steps(delay, solve_time, h, every)
-            overruns += lag.overrun
+            try:
+                checked = check_output(output, lower, upper, clip)
+            except ControllerOutputError as exc:
+                status, reason = "error", f"{type(controller).__name__}.compute at sample {k} (t = {t:g} s): {exc}"
+                logger.event(t, "critical", f"run ended by a bad controller output: {reason}")
+                break
+            command, record = checked.command, checked.record
+            clipped += checked.clipped
+            lag = hold.lag(solve_time)
             if observer is not None:
-                observer.sent(command, k * every + lag.steps, solve_time)
+                observer.sent(command, k * hold.every + lag, solve_time)
             ref = reference.state(t)
             control.t.append(t)
             control.pose.append(poses[-1][-1].copy())
             control.measured.append(measured)
-            control.command.append(np.asarray(command, dtype=float))
+            control.command.append(command)
             control.ref.append(ref)
             control.records.append(record)
             logger.control(t, poses[-1][-1], command, ref, record)
             if record is not None and not record.success:
                 logger.event(t, "warn", f"solver failure at t={t:.3f} s: {record.status}")
-            # The old input holds while the new one is computed (computation delay), then the new one.
-            physics_start = time.perf_counter()
-            stepped = plant.advance(lag.steps) if lag.steps else None
-            if plant.failure is None:
-                plant.apply(command)
-                held = plant.advance(every - lag.steps)
-                stepped = held if stepped is None else np.concatenate([stepped, held])
-            elif stepped is None:
-                stepped = np.empty((0, 3))
-            physics += time.perf_counter() - physics_start
-            step_times = t + h * np.arange(1, len(stepped) + 1)
+            step_times, stepped = hold.step(k, command, lag)
             times.append(step_times)
             poses.append(stepped)
-            logger.interval(step_times, stepped, plant)
             if plant.failure is not None:
                 status, reason = "failed", plant.failure
                 logger.event(float(step_times[-1]) if len(step_times) else t, "error", f"plant failed: {reason}")
@@ -124,11 +130,12 @@ def simulate(
     except KeyboardInterrupt:  # SIGINT, or SIGTERM turned into it by the CLI: keep what was done
         status, reason = "interrupted", "interrupted (SIGINT or SIGTERM)"
         logger.event(control.t[-1] if control.t else 0.0, "warn", "run interrupted")
-    except Exception as exc:  # a bug or an unexpected library error: end the run, keep its record
-        status, reason = "error", f"{type(exc).__name__}: {exc}"
+    except Exception as exc:  # a bug or an unexpected library error: end the run, keep its record and traceback
+        status, reason, trace = "error", f"{type(exc).__name__}: {exc}", traceback.format_exc()
         logger.event(control.t[-1] if control.t else 0.0, "critical", f"run ended by an error: {reason}")
     finally:
         wall = time.perf_counter() - start
+        physics = hold.physics_time
         split = {"physics": physics, "solver": solver, "other": max(wall - physics - solver, 0.0)}
         step_time_end = plant.step_time
         if step_time is not None and step_time_end is not None:
@@ -140,7 +147,8 @@ def simulate(
         metrics: Metrics = {
             **compute_metrics(cfg, control, all_times, all_poses, refs, wall),
             **plant_metrics,
-            "computation_overruns": overruns,
+            "computation_overruns": hold.overruns,
+            "inputs_clipped": clipped,
             "time_split": split,
             "status": status,
             "failure_reason": reason,
@@ -150,7 +158,61 @@ def simulate(
         if observer is not None:
             metrics["estimation"] = estimation_metrics(control, observer.failures)
         logger.end(metrics)
-    return Result(cfg, metrics, control, all_times, all_poses, refs)
+    return Result(cfg, metrics, control, all_times, all_poses, refs, trace)
+
+
+class SampleHold:
+    """The plant's side of each control sample: the input held before it over the computation delay, then the
+    new input until the next sample (zero-order hold), the poses logged as the plant reports them.
+
+    :func:`simulate` and the Gymnasium env (:mod:`nlmpc_mj.gym`) step the plant through it.
+
+    Args:
+        plant: The plant to step.
+        control_dt: The sample time [s], a whole number of the plant's timesteps.
+        delay: ``plant.mismatch.computation_delay``: a delay [s], or "measured" (the controller's compute time).
+        logger: Where the stepped poses go (:meth:`~nlmpc_mj.loggers.Logger.interval`); nothing by default.
+    """
+
+    def __init__(self, plant: Plant, control_dt: float, delay: float | str, logger: Logger | None = None) -> None:
+        self.plant = plant
+        self.h = plant.timestep
+        self.every = round(control_dt / self.h)
+        """Plant steps per control sample."""
+        self.delay = delay
+        self.logger = logger or NullLogger()
+        self.overruns = 0
+        """Samples whose measured computation took longer than the sample."""
+        self.physics_time = 0.0
+        """Wall time [s] spent in the plant's apply and advance."""
+
+    def time(self, k: int) -> float:
+        """The time [s] of control sample ``k``."""
+        return k * self.every * self.h
+
+    def lag(self, compute_time: float = 0.0) -> int:
+        """Plant steps the old input holds before a new one computed in ``compute_time`` [s] applies
+        (:func:`delay_steps`; an overrun is counted)."""
+        if self.delay == 0:
+            return 0
+        lag = delay_steps(self.delay, compute_time, self.h, self.every)
+        self.overruns += lag.overrun
+        return lag.steps
+
+    def step(self, k: int, command: np.ndarray, lag: int) -> tuple[np.ndarray, np.ndarray]:
+        """Step the plant over sample ``k``: the old input for ``lag`` steps, then ``command`` [u, w] for the rest
+        (none once the plant has failed). Returns the times [s] and true poses after each step, (n,) and (n, 3).
+        """
+        plant = self.plant
+        start = time.perf_counter()
+        stepped = plant.advance(lag) if lag else np.empty((0, 3))
+        if plant.failure is None:
+            plant.apply(command)
+            stepped = np.concatenate([stepped, plant.advance(self.every - lag)])
+        self.physics_time += time.perf_counter() - start
+        step_times = self.time(k) + self.h * np.arange(1, len(stepped) + 1)
+        self.logger.interval(step_times, stepped, plant)
+        return step_times, stepped
 
 
 def adapt(controller: Controller, matrix: np.ndarray) -> None:
@@ -166,9 +228,6 @@ def adapt(controller: Controller, matrix: np.ndarray) -> None:
 class _Lag:
     steps: int
     overrun: bool
-
-
-_NO_LAG = _Lag(0, False)
 
 
 def delay_steps(delay: float | str, compute_time: float, h: float, every: int) -> _Lag:

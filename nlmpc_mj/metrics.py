@@ -7,6 +7,7 @@ from collections import Counter
 import numpy as np
 
 from nlmpc_mj.config.schema import ExperimentConfig
+from nlmpc_mj.controllers.base import outside_bounds
 from nlmpc_mj.plants.base import PlantMetrics
 from nlmpc_mj.result import ControlTrace, EstimationMetrics, RunMetrics, Warnings
 
@@ -67,10 +68,8 @@ def compute_metrics(
     """All metrics of metrics.json except the config and the plant's own."""
     ctrl = cfg.controller
     commands = np.array(control.command).reshape(-1, 2)
-    lo = np.array(ctrl.input_lower)
-    hi = np.array(ctrl.input_upper)
-    tol = 1e-6 * np.maximum(1.0, np.abs(hi))
-    violations = int(np.sum(np.any((commands < lo - tol) | (commands > hi + tol), axis=1)))
+    outside = outside_bounds(commands, np.array(ctrl.input_lower), np.array(ctrl.input_upper))
+    violations = int(np.sum(np.any(outside, axis=1)))
     solve_ms = control.solve_ms()
     solved = solve_ms[np.isfinite(solve_ms)]
     failures = sum(1 for r in control.records if r is not None and not r.success)

@@ -99,15 +99,19 @@ class Metrics(RunMetrics, PlantMetrics):
 
     Attributes:
         computation_overruns: Samples whose measured computation took longer than the sample.
+        inputs_clipped: Samples whose input a plug-in controller returned outside the bounds, clipped to them
+            (a shipped controller's is applied as returned, and counted in ``input_bound_violations``).
         time_split: The run's wall time [s] by "physics", "solver" and "other", and "physics_step" (the
             part of "physics" inside the simulator's stepping) for a plant that measures it.
-        status: "completed", "failed" (the plant failed), "interrupted" or "error".
+        status: "completed", "failed" (the plant failed), "interrupted" or "error" (a controller's output
+            failed its check, or an unexpected exception).
         failure_reason: Why the run ended early, else None.
         warnings: Solver and physics warnings counted over the run (:class:`Warnings`).
         config: The resolved config as plain data.
     """
 
     computation_overruns: int
+    inputs_clipped: int
     time_split: dict[str, float]
     status: str
     failure_reason: str | None
@@ -165,6 +169,8 @@ class Result:
         times: Plant-rate times in [s], (N + 1,).
         poses: Plant-rate true poses, (N + 1, 3).
         refs: Plant-rate reference poses, (N + 1, 3).
+        traceback: The traceback of the unexpected exception that ended the run (status "error"), else None;
+            written to ``error.txt`` beside metrics.json.
     """
 
     config: ExperimentConfig
@@ -173,3 +179,4 @@ class Result:
     times: np.ndarray
     poses: np.ndarray
     refs: np.ndarray
+    traceback: str | None = None

@@ -1,5 +1,5 @@
-"""Writing a run's outputs: metrics.json (with its provenance), trajectory.csv and figure.png, each written
-atomically."""
+"""Writing a run's outputs: metrics.json (with its provenance), trajectory.csv, figure.png and, for a run
+ended by an unexpected exception, error.txt (its traceback), each written atomically."""
 
 from __future__ import annotations
 
@@ -96,8 +96,13 @@ def trajectory_csv(result: Result) -> bytes:
     return buffer.getvalue().encode()
 
 
+ERROR_FILE = "error.txt"
+"""The traceback of the exception that ended a run (status "error"), beside metrics.json."""
+
+
 def write_outputs(result: Result, out_dir: Path, figure: bool = True) -> list[Path]:
-    """Write metrics.json, trajectory.csv and (optionally) figure.png into ``out_dir``.
+    """Write metrics.json, trajectory.csv, (optionally) figure.png and, if an unexpected exception ended the
+    run, error.txt (its traceback) into ``out_dir``; an error.txt of an earlier run there is removed.
 
     metrics.json is the run's metrics plus a ``provenance`` entry (nlmpc_mj.provenance: the versions, git
     commit, Python and platform that produced it); ``result.metrics`` itself is left without it.
@@ -108,6 +113,11 @@ def write_outputs(result: Result, out_dir: Path, figure: bool = True) -> list[Pa
     for name, data in (("trajectory.csv", trajectory_csv(result)), ("metrics.json", metrics_json(metrics))):
         write_atomic(out_dir / name, data)
         written.append(out_dir / name)
+    if result.traceback is not None:
+        write_atomic(out_dir / ERROR_FILE, result.traceback.encode())
+        written.append(out_dir / ERROR_FILE)
+    else:
+        (out_dir / ERROR_FILE).unlink(missing_ok=True)  # not this run's
     if figure:
         from nlmpc_mj.outputs.figure import figure_png
 
