@@ -24,7 +24,7 @@ from nlmpc_mj.config.experiments import DEFAULT_EXPERIMENT
 from nlmpc_mj.config.load import find_experiment, load_config, read_toml
 from nlmpc_mj.config.schema import ExperimentConfig, MismatchConfig
 from nlmpc_mj.errors import ConfigError
-from nlmpc_mj.loop import delay_steps
+from nlmpc_mj.loop import SampleHold
 from nlmpc_mj.plants import Plant, make_plant, mujoco_plant
 from nlmpc_mj.references import Reference, make_reference
 from nlmpc_mj.robustness.spec import Distribution, linked, montecarlo_table, toml_literal
@@ -105,7 +105,6 @@ class DiffDriveEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._check_keys()
         ctrl = self._base.controller
         self._Q, self._P, self._R = (np.array(W, dtype=float) for W in (ctrl.Q, ctrl.P, ctrl.R))
-        self._every = round(self._base.control_dt / self._base.plant.timestep)
         self.steps = round(self._base.duration / self._base.control_dt)
         """Steps (control samples) of an episode; the episode is truncated after the last."""
         self._low, self._high = np.array(ctrl.input_lower), np.array(ctrl.input_upper)
@@ -118,6 +117,7 @@ class DiffDriveEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         """The current episode's reference, valid over the episode and a prediction horizon after it."""
         self._k = 0
         self._done = True
+        self._hold: SampleHold | None = None
         self._lag = 0
         self._held = np.array(self._base.initial_input)
         self._pose = np.array(self._base.initial_state)
@@ -143,8 +143,9 @@ class DiffDriveEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.config = self._episode_config(self._draws, plant_seed)
         self.reference = self._reference(self.config)
         self.plant = self._models.plant(self.config)
-        delay = self.config.plant.mismatch.computation_delay
-        self._lag = delay_steps(float(delay), 0.0, self.plant.timestep, self._every).steps if delay else 0
+        # The closed loop's own hold (a fixed delay: the same lag every sample, as no controller runs here).
+        self._hold = SampleHold(self.plant, self.config.control_dt, self.config.plant.mismatch.computation_delay)
+        self._lag = self._hold.lag()
         self._k, self._done = 0, False
         self._held = np.array(self.config.initial_input)
         self._pose = self.plant.pose()
@@ -157,31 +158,27 @@ class DiffDriveEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         Returns the observation after the sample, the reward (minus the stage cost, docs/gym.md), whether
         the plant failed (terminated), whether the episode's length is reached (truncated) and the info.
         """
-        plant = self.plant
-        if plant is None or self._done:
+        plant, hold = self.plant, self._hold
+        if plant is None or hold is None or self._done:
             raise RuntimeError("the episode has ended (or not begun): call reset() first")
         command = np.asarray(action, dtype=float).reshape(2)
         if not np.all(np.isfinite(command)):
             raise ValueError(f"action must be finite, got {command.tolist()}")
         command = np.clip(command, self._low, self._high)
-        h = plant.timestep
-        t = self._k * self._every * h
-        # As the closed loop does: the old input holds over a computation delay, then the new one.
-        stepped = plant.advance(self._lag) if self._lag else np.empty((0, 3))
-        if plant.failure is None:
-            plant.apply(command)
-            stepped = np.concatenate([stepped, plant.advance(self._every - self._lag)])
+        t = hold.time(self._k)
+        # As the closed loop does, through its code: the old input holds over a computation delay, then the new one.
+        step_times, stepped = hold.step(self._k, command, self._lag)
         self._k += 1
         failed = plant.failure is not None
         if len(stepped):
             self._pose = stepped[-1].copy()
-        t_pose = t + h * len(stepped)
+        t_pose = float(step_times[-1]) if len(step_times) else t
         cost = self.stage_cost(self._pose, self.reference.state(t_pose), command, self._held)
         self._held = command
         terminated = failed
         truncated = not failed and self._k >= self.steps
         self._done = terminated or truncated
-        t_next = self._k * self._every * h
+        t_next = hold.time(self._k)
         obs = self._observation(t_next, plant.measure())
         plant.odometry()  # the encoders' readings, not observed: drained so that they do not pile up
         reward = -(sum(cost.values()) + (self._failure_cost if failed else 0.0))
