@@ -6,7 +6,7 @@ config. A trial that raises or blows up is a row with its reason; the sweep goes
 A worker process that dies (SIGKILL from the out-of-memory killer, a segfault in a compiled library)
 costs at most its own trial (docs/faults.md): the local pool keeps one task per worker in flight, so
 that when a worker dies the tasks in flight are the only suspects; the pool is replaced, each suspect
-is rerun once alone in a fresh single-worker pool, and one whose worker dies again is a ``crashed``
+is rerun once alone in a fresh worker process of its own, and one whose worker dies again is a ``crashed``
 row with how it died. The rest of the sweep goes on. On Dask (:class:`DaskPool`), the sweep keeps no more
 trials in flight than the cluster has threads, the scheduler reruns a lost worker's tasks itself (and
 recomputes a finished result lost with it), and a task that kills too many workers (its
@@ -22,7 +22,6 @@ import math
 import os
 import re
 import signal
-import time
 from collections import deque
 from collections.abc import Callable, Generator, Hashable, Iterator, Mapping
 from concurrent.futures import (
@@ -74,6 +73,12 @@ METRIC_COLUMNS = [
     "physics_warnings",
 ]
 SINGLE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+"""The local workers' environment: single-threaded BLAS (one trial per core)."""
+NO_GL = {"MUJOCO_GL": "disable"}
+"""Also in the local workers' environment unless the user set MUJOCO_GL: trials do not render, and without it
+``import mujoco`` imports glfw, which probes its library's version in a child Python process; a worker killed
+(or terminated with its broken pool) during that import orphaned the probe, whose write to the dead worker's
+pipe printed a stray BrokenPipeError traceback on the sweep's stderr."""
 P = ParamSpec("P")
 T = TypeVar("T")
 K = TypeVar("K", bound=Hashable)
@@ -82,6 +87,8 @@ RESULT_STATUSES = ("completed", "failed")
 EXIT_INCOMPLETE = 3
 """Exit status of a sweep or margin search where some trial has no result: it crashed its worker (twice) or
 raised. 0 means every trial ran to a result; 1 is an error, 2 bad input, 130 an interruption."""
+WORKER_FAILED = "worker failed: "
+"""How the error of a trial whose executor raised (not the trial: a lost cluster, a broken pool) begins."""
 
 
 def columns(sweep: Sweep) -> list[str]:
@@ -187,8 +194,9 @@ def executor(workers: int, cluster: str | None = None, timeout: float = 10.0) ->
         finally:
             client.close()
         return
-    saved = {k: os.environ.get(k) for k in SINGLE_THREAD}
-    os.environ.update(SINGLE_THREAD)  # inherited by the workers (and their replacements) while the pool lives
+    env = {**SINGLE_THREAD, **{k: v for k, v in NO_GL.items() if k not in os.environ}}
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)  # inherited by the workers (and their replacements) while the pool lives
     try:
         with LocalPool(workers) as pool:
             yield pool
@@ -217,7 +225,7 @@ class LocalPool(Executor):
 
     A dead worker breaks a :class:`ProcessPoolExecutor` for good: every task it holds fails with
     BrokenProcessPool. :func:`run_tasks` then calls :meth:`renew` and reruns the suspects with
-    :meth:`run_alone`.
+    :meth:`run_alone`, each in a process of its own.
     """
 
     def __init__(self, workers: int) -> None:
@@ -233,28 +241,52 @@ class LocalPool(Executor):
         self._pool = _process_pool(self.workers)
 
     def run_alone(self, fn: Callable[..., Any], *args: Any) -> Any:
-        """Run one task in a fresh single-worker pool: its result, or :class:`Crash` if its worker died.
+        """Run one task in a fresh worker process of its own: its result, :class:`Crash` if the worker died, or
+        :class:`Failure` if the task raised.
 
-        Alone, the task's worker is the only process that can die, so its exit code says how: -N for
-        signal N (multiprocessing's convention), or the status it exited with.
+        Alone, the task's worker is the only process that can die, so its exit code
+        (``multiprocessing.Process.exitcode``) says how: -N for signal N, or the status it exited with.
         """
-        with _process_pool(1) as solo:
-            future = solo.submit(fn, *args)
-            # the spawn start method starts the worker in submit; keep it to read its exit code
-            processes = list((getattr(solo, "_processes", None) or {}).values())
-            wait([future])
-        # the pool's shutdown has joined its worker (the break is reported before the worker is reaped)
-        outcome = _outcome(future)
-        if not isinstance(outcome, _Broken):
-            return outcome
-        deadline = time.monotonic() + 5.0
-        while any(p.exitcode is None for p in processes) and time.monotonic() < deadline:
-            time.sleep(0.01)
-        codes = [p.exitcode for p in processes]
-        return Crash(_death(codes[0] if len(codes) == 1 else None) + " when rerun alone")
+        import multiprocessing
+
+        context = multiprocessing.get_context("spawn")
+        receive, send = context.Pipe(duplex=False)
+        worker = context.Process(target=_run_alone, args=(send, fn, args))
+        worker.start()
+        send.close()  # the worker holds the only write end now: its death is an end of file here
+        try:
+            try:
+                kind, value = receive.recv()
+            except EOFError:
+                kind, value = "died", None
+            worker.join()
+        finally:
+            if worker.is_alive():  # interrupted while it ran
+                worker.terminate()
+                worker.join()
+            receive.close()
+        if kind == "result":
+            return value
+        if kind == "raised":
+            return Failure(f"{WORKER_FAILED}{value}")
+        return Crash(_death(worker.exitcode) + " when rerun alone")
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
         self._pool.shutdown(wait=wait, cancel_futures=cancel_futures)
+
+
+def _run_alone(send: Any, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
+    """The body of :meth:`LocalPool.run_alone`'s worker: ``fn(*args)``'s outcome sent back on ``send``."""
+    _ignore_sigint()
+    try:
+        outcome: tuple[str, Any] = ("result", fn(*args))
+    except Exception as exc:  # reported as the pool reports a task's exception
+        outcome = ("raised", f"{type(exc).__name__}: {exc}")
+    try:
+        send.send(outcome)
+    except Exception as exc:  # a result that does not pickle
+        send.send(("raised", f"{type(exc).__name__}: {exc}"))
+    send.close()
 
 
 class DaskPool(Executor):
@@ -373,7 +405,7 @@ def run_tasks(pool: Executor | Any, tasks: list[Task[K]] | deque[Task[K]]) -> Ge
                     inflight[pool.submit(fn, *args)] = (key, fn, args)
                 except BrokenProcessPool as exc:  # it broke since the last wait
                     if not local:  # a pool of the caller's, which cannot be replaced: no result
-                        yield key, Failure(f"worker failed: BrokenProcessPool: {exc}")
+                        yield key, Failure(f"{WORKER_FAILED}BrokenProcessPool: {exc}")
                         continue
                     queue.appendleft((key, fn, args))
                     broken = True
@@ -412,22 +444,22 @@ def run_tasks(pool: Executor | Any, tasks: list[Task[K]] | deque[Task[K]]) -> Ge
 class _Broken:
     """The outcome of a task of a process pool broken by a dead worker (its own or another task's)."""
 
-    reason: str = "worker failed: BrokenProcessPool: a worker process died"
+    reason: str = f"{WORKER_FAILED}BrokenProcessPool: a worker process died"
 
 
 def _outcome(future: Future) -> Any:
     if future.cancelled():
-        return Failure("worker failed: the task was cancelled")
+        return Failure(f"{WORKER_FAILED}the task was cancelled")
     exc = future.exception()
     if exc is None:
         return future.result()
     if isinstance(exc, BrokenProcessPool):
-        return _Broken(f"worker failed: BrokenProcessPool: {exc}")
+        return _Broken(f"{WORKER_FAILED}BrokenProcessPool: {exc}")
     if type(exc).__name__ == "KilledWorker":  # distributed.scheduler.KilledWorker, without importing Dask
         found = re.search(r"on (\d+) different workers", str(exc))
         attempts = f" ({found.group(1)} workers)" if found else ""
         return Crash(f"worker died on every attempt{attempts}: Dask KilledWorker, see the workers' logs")
-    return Failure(f"worker failed: {type(exc).__name__}: {exc}")
+    return Failure(f"{WORKER_FAILED}{type(exc).__name__}: {exc}")
 
 
 def completed_indices(results: Path) -> set[int]:
@@ -526,7 +558,7 @@ def _lost_row(trial: Trial, outcome: Any) -> dict[str, Any]:
         **trial.perturbation,
         "status": "crashed" if crashed else "error",
         "passed": False,
-        "error": outcome.reason if isinstance(outcome, Crash | Failure) else f"worker failed: {outcome!r}",
+        "error": outcome.reason if isinstance(outcome, Crash | Failure) else f"{WORKER_FAILED}{outcome!r}",
     }
 
 
@@ -632,22 +664,43 @@ def exit_status(rows: list[dict[str, Any]]) -> int:
     return 0 if all(r.get("status") in RESULT_STATUSES for r in rows) else EXIT_INCOMPLETE
 
 
+def deterministic(row: Mapping[str, Any]) -> bool:
+    """A row without a result that a rerun gives again: the trial itself raised, or its controller returned a
+    bad output (status error), not its worker or the executor."""
+    return row.get("status") == "error" and not str(row.get("error") or "").startswith(WORKER_FAILED)
+
+
 def exit_message(rows: list[dict[str, Any]]) -> str:
-    """One line for stderr on the trials without a result ("" if none), e.g. "1 of 200 trials crashed
-    (trial 17: worker killed by SIGKILL); rerun them with --resume"."""
+    """One line for stderr on the trials without a result ("" if none), e.g. "1 of 200 trials have no result:
+    1 crashed (first: trial 17: worker killed by SIGKILL when rerun alone); rerun them with --resume".
+
+    Trials that raised (:func:`deterministic`) raise again when rerun: the line says so rather than advise
+    --resume for them (which reruns them once the cause is fixed)."""
     # By trial index, not by when each finished: the same sweep gives the same line on any number of workers.
     lost = sorted((r for r in rows if r.get("status") not in RESULT_STATUSES), key=lambda r: r.get("index", 0))
     if not lost:
         return ""
-    parts = []
-    for status, verb in (("crashed", "crashed"), ("error", "raised")):
-        these = [r for r in lost if r.get("status") == status]
-        if these:
-            parts.append(f"{len(these)} {verb} (first: trial {these[0].get('index')}: {these[0].get('error')})")
+    groups = (
+        ("crashed", [r for r in lost if r.get("status") == "crashed"]),
+        ("raised", [r for r in lost if deterministic(r)]),
+        ("lost to the executor", [r for r in lost if r.get("status") == "error" and not deterministic(r)]),
+    )
+    parts = [
+        f"{len(these)} {verb} (first: trial {these[0].get('index')}: {these[0].get('error')})"
+        for verb, these in groups
+        if these
+    ]
     others = [r for r in lost if r.get("status") not in ("crashed", "error")]
     if others:
         parts.append(f"{len(others)} with status {others[0].get('status')!r}")
-    return f"{len(lost)} of {len(rows)} trials have no result: {'; '.join(parts)}; rerun them with --resume"
+    raised = len(groups[1][1])
+    if not raised:
+        advice = "rerun them with --resume"
+    elif raised == len(lost):
+        advice = "a rerun raises the same: fix the cause (their error column), then --resume reruns them"
+    else:
+        advice = "rerun the others with --resume; those that raised raise the same on a rerun: fix the cause first"
+    return f"{len(lost)} of {len(rows)} trials have no result: {'; '.join(parts)}; {advice}"
 
 
 def read_results(results: Path) -> list[dict[str, Any]]:

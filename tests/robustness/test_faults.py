@@ -107,6 +107,65 @@ def test_a_trial_that_kills_its_worker_is_rerun_once_alone_then_crashed_and_the_
     )
 
 
+@pytest.mark.parametrize(
+    ("fn", "args", "outcome"),
+    [
+        (signal.raise_signal, (signal.SIGKILL,), runner.Crash(CRASHED)),
+        (signal.raise_signal, (signal.SIGSEGV,), runner.Crash("worker killed by SIGSEGV when rerun alone")),
+        (os._exit, (3,), runner.Crash("worker exited with status 3 when rerun alone")),
+        (faults.row, (4,), faults.row(4)),
+        (int, ("x",), runner.Failure("worker failed: ValueError: invalid literal for int() with base 10: 'x'")),
+    ],
+    ids=["sigkill", "sigsegv", "exit-3", "result", "raised"],
+)
+def test_a_task_run_alone_gives_its_result_or_how_its_worker_died(fn, args, outcome):
+    """run_alone's worker is a process of its own: its exit code says how it died (-N for signal N)."""
+    with executor(1) as pool:
+        assert pool.run_alone(fn, *args) == outcome
+
+
+def test_a_trial_that_raised_is_not_advised_resume_but_a_crash_is():
+    """A trial whose controller raised or returned a bad output raises again on a rerun; a crash may not."""
+    rows = [
+        {"index": 0, "status": "completed", "error": ""},
+        {"index": 1, "status": "error", "error": "Bad.compute at sample 20 (t = 1 s): the input is not finite"},
+        {"index": 2, "status": "error", "error": "RuntimeError: the plug-in broke at t = 1 s"},
+    ]
+    assert exit_status(rows) == 3
+    assert exit_message(rows) == (
+        "2 of 3 trials have no result: 2 raised (first: trial 1: Bad.compute at sample 20 (t = 1 s): the input is "
+        "not finite); a rerun raises the same: fix the cause (their error column), then --resume reruns them"
+    )
+    lost = {"index": 3, "status": "error", "error": "worker failed: BrokenProcessPool: a worker process died"}
+    crashed = {"index": 4, "status": "crashed", "error": CRASHED}
+    assert exit_message([rows[0], lost, crashed]) == (
+        f"2 of 3 trials have no result: 1 crashed (first: trial 4: {CRASHED}); 1 lost to the executor (first: "
+        "trial 3: worker failed: BrokenProcessPool: a worker process died); rerun them with --resume"
+    )
+    assert exit_message([*rows, crashed]).endswith(
+        "; rerun the others with --resume; those that raised raise the same on a rerun: fix the cause first"
+    )
+
+
+def test_local_workers_import_mujoco_without_glfws_probe_process(monkeypatch):
+    """``import mujoco`` imports glfw (MUJOCO_GL unset), which probes its library in a child Python; a worker
+    killed during that import left the probe to print a BrokenPipeError traceback on the sweep's stderr. The
+    local workers run with MUJOCO_GL=disable: their import imports no glfw and starts no process."""
+    import probes
+
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (str(HERE), os.environ.get("PYTHONPATH")) if p)}
+    code = "import probes; print(repr(probes.mujoco_import()))"
+    outside = eval(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env).stdout)
+    with executor(1) as pool:  # its workers import MuJoCo as they start (the runner imports the config loader)
+        _, glfw, started = pool.submit(probes.mujoco_import).result()
+    assert not glfw and started == []
+    assert "MUJOCO_GL" not in os.environ  # the user's environment is restored once the pool is closed
+    if not outside[2]:
+        pytest.skip("this installation's `import mujoco` starts no probe process anyway")
+    assert outside[0] and any("glfwGetVersion" in " ".join(map(str, args)) for args in outside[2])
+
+
 def test_a_worker_killed_from_outside_costs_no_trial(sweep, clean, tmp_path, monkeypatch):
     """The test SIGKILLs the worker running trial 3: it and the trial sharing the pool rerun, nothing is lost."""
     plan = plan_for(tmp_path, hang=[3])
