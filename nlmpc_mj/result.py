@@ -22,24 +22,8 @@ class SolveTimes(TypedDict):
 
 
 class RunMetrics(TypedDict):
-    """The metrics :func:`nlmpc_mj.metrics.compute_metrics` computes from a run's trajectories.
-
-    Attributes:
-        integrated_error: (1/T) integral of |x - r|^2 dt, the paper's measure (NaN with a single pose).
-        integrated_position_error: The same over the position only [m^2].
-        final_state: The last true pose [x, y, theta] [m, m, rad].
-        final_position_error: Distance from the reference at the end [m].
-        final_heading_error: |theta - theta_r| at the end [rad].
-        settling_time: From when on the errors stay within 0.01 m and 0.02 rad [s], None if they never do.
-        solve_time_ms: Solve wall times [ms].
-        solver_failures: Solves that failed.
-        steps: Control samples taken.
-        max_abs_input: Largest |u| [m/s] and |w| [rad/s] commanded.
-        input_bound_violations: Samples whose command left the input bounds.
-        simulated_time: Simulated time [s].
-        wall_time: Wall time of the run [s].
-        real_time_factor: Simulated over wall time, None if no wall time passed.
-    """
+    """The metrics :func:`nlmpc_mj.metrics.compute_metrics` computes from a run's trajectories: the entries of
+    :data:`nlmpc_mj.metrics.METRICS` whose source is "run", documented there (with their units)."""
 
     integrated_error: float
     integrated_position_error: float
@@ -95,20 +79,8 @@ class EstimationMetrics(TypedDict):
 
 class Metrics(RunMetrics, PlantMetrics):
     """metrics.json: the run's metrics (:class:`RunMetrics`), the plant's own (:class:`PlantMetrics`, those the
-    plant measures) and the closed loop's.
-
-    Attributes:
-        computation_overruns: Samples whose measured computation took longer than the sample.
-        inputs_clipped: Samples whose input a plug-in controller returned outside the bounds, clipped to them
-            (a shipped controller's is applied as returned, and counted in ``input_bound_violations``).
-        time_split: The run's wall time [s] by "physics", "solver" and "other", and "physics_step" (the
-            part of "physics" inside the simulator's stepping) for a plant that measures it.
-        status: "completed", "failed" (the plant failed), "interrupted" or "error" (a controller's output
-            failed its check, or an unexpected exception).
-        failure_reason: Why the run ended early, else None.
-        warnings: Solver and physics warnings counted over the run (:class:`Warnings`).
-        config: The resolved config as plain data.
-    """
+    plant measures) and the closed loop's: the entries of :data:`nlmpc_mj.metrics.METRICS` whose source is "loop",
+    documented there (``warnings`` is :class:`Warnings`, ``estimation`` :class:`EstimationMetrics`)."""
 
     computation_overruns: int
     inputs_clipped: int

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from nlmpc_mj.metrics import column
 from nlmpc_mj.provenance import summary_line
 from nlmpc_mj.robustness.spec import Sweep, linked
 from nlmpc_mj.robustness.stats import (
@@ -20,6 +21,14 @@ from nlmpc_mj.robustness.stats import (
     paired_difference_interval,
     wilson_interval,
 )
+
+IE, POSITION_IE, FINAL_ERROR = (
+    column("integrated_error"),
+    column("integrated_position_error"),
+    column("final_position_error"),
+)
+STEPS, SOLVER_FAILURES = column("steps"), column("solver_failures")
+"""The results.csv columns the summary reads (checked against :data:`nlmpc_mj.metrics.METRICS` on import)."""
 
 
 def cvar(values: np.ndarray, alpha: float = 0.9) -> float:
@@ -37,12 +46,12 @@ def group_stats(rows: list[dict[str, Any]]) -> dict[str, Any]:
     success: the pass fraction, with its Wilson interval; IE, position IE and final error: medians with
     percentile-bootstrap intervals; ie_cv: the coefficient of variation of the IE across the group.
     """
-    ie = _finite(rows, "integrated_error")
-    pos = _finite(rows, "integrated_position_error")
-    fe = _finite(rows, "final_position_error")
-    solved = [r for r in rows if isinstance(r.get("steps"), int) and r["steps"] > 0]
-    fails = sum(r["solver_failures"] for r in solved if isinstance(r.get("solver_failures"), int))
-    steps = sum(r["steps"] for r in solved)
+    ie = _finite(rows, IE)
+    pos = _finite(rows, POSITION_IE)
+    fe = _finite(rows, FINAL_ERROR)
+    solved = [r for r in rows if isinstance(r.get(STEPS), int) and r[STEPS] > 0]
+    fails = sum(r[SOLVER_FAILURES] for r in solved if isinstance(r.get(SOLVER_FAILURES), int))
+    steps = sum(r[STEPS] for r in solved)
     passed = sum(1 for r in rows if r.get("passed") is True)
     return {
         "trials": len(rows),
@@ -294,9 +303,7 @@ def figures(sweep: Sweep, rows: list[dict[str, Any]]) -> dict[str, bytes]:
             cells: dict[tuple[int, int], list[float]] = defaultdict(list)
             for r in grid_rows:
                 if r["controller"] == controller:
-                    cells[(y_levels.index(_num(r[b])), x_levels.index(_num(r[a])))].append(
-                        _num(r.get("integrated_error"))
-                    )
+                    cells[(y_levels.index(_num(r[b])), x_levels.index(_num(r[a])))].append(_num(r.get(IE)))
             for (iy, ix), values in cells.items():  # the median over replicates
                 img[iy, ix] = np.log10(max(float(np.nanmedian(values)), 1e-6))
             im = ax.imshow(

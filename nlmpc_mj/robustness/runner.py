@@ -39,39 +39,17 @@ from pathlib import Path
 from typing import Any, ParamSpec, TypeVar
 
 from nlmpc_mj.errors import OutputError
+from nlmpc_mj.metrics import CSV_COLUMNS, csv_cells
 from nlmpc_mj.robustness.spec import Sweep, Trial, linked
 
-METRIC_COLUMNS = [
-    "status",
-    "passed",
-    "failure_reason",
-    "error",
-    "integrated_error",
-    "integrated_position_error",
-    "final_position_error",
-    "final_heading_error",
-    "settling_time",
-    "solver_failures",
-    "steps",
-    "max_abs_u",
-    "max_abs_w",
-    "input_bound_violations",
-    "wheel_slip_max",
-    "wheel_slip_mean",
-    "max_roll",
-    "max_pitch",
-    "tipped",
-    "tracking_rms_u",
-    "tracking_rms_w",
-    "computation_overruns",
-    "real_time_factor",
-    "wall_time",
-    "physics_time",
-    "solver_time",
-    "other_time",
-    "solver_warnings",
-    "physics_warnings",
-]
+OUTCOME_COLUMNS = ("status", "passed", "failure_reason", "error")
+"""results.csv's columns on how a trial ended, before its metrics: the run's status, the pass criterion's verdict,
+the run's failure_reason, and the error of a trial without a result."""
+METRIC_COLUMNS = [*OUTCOME_COLUMNS, *CSV_COLUMNS]
+"""results.csv's columns after the trial's identity and swept keys (:data:`nlmpc_mj.metrics.METRICS`)."""
+ADDED_COLUMNS = ("solver_warning_counts", "physics_warning_counts", "inputs_clipped")
+"""Columns newer than results.csv files written before them: such a file (without them) is resumed by rewriting it
+with them, empty in its old rows."""
 SINGLE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 """The local workers' environment: single-threaded BLAS (one trial per core)."""
 NO_GL = {"MUJOCO_GL": "disable"}
@@ -134,39 +112,11 @@ def run_trial(base: str, overrides: list[str], trial: dict[str, Any], bound: flo
 
 
 def _flatten(m: Mapping[str, Any]) -> dict[str, Any]:
-    slip = m.get("wheel_slip") or {}
-    rms = m.get("command_tracking_rms") or [None, None]
-    split = m.get("time_split") or {}
-    warnings = m.get("warnings") or {}
     return {
         "status": m["status"],
         "failure_reason": m["failure_reason"] or "",
         "error": (m["failure_reason"] or "") if m["status"] == "error" else "",  # the controller raised mid-run
-        "integrated_error": m["integrated_error"],
-        "integrated_position_error": m.get("integrated_position_error"),
-        "final_position_error": m["final_position_error"],
-        "final_heading_error": m["final_heading_error"],
-        "settling_time": m["settling_time"],
-        "solver_failures": m["solver_failures"],
-        "steps": m["steps"],
-        "max_abs_u": m["max_abs_input"][0],
-        "max_abs_w": m["max_abs_input"][1],
-        "input_bound_violations": m["input_bound_violations"],
-        "wheel_slip_max": slip.get("max"),
-        "wheel_slip_mean": slip.get("mean"),
-        "max_roll": m.get("max_roll"),
-        "max_pitch": m.get("max_pitch"),
-        "tipped": m.get("tipped", False),
-        "tracking_rms_u": rms[0],
-        "tracking_rms_w": rms[1],
-        "computation_overruns": m.get("computation_overruns", 0),
-        "real_time_factor": m["real_time_factor"],
-        "wall_time": m["wall_time"],
-        "physics_time": split.get("physics"),
-        "solver_time": split.get("solver"),
-        "other_time": split.get("other"),
-        "solver_warnings": sum(warnings.get("solver", {}).values()),
-        "physics_warnings": sum(warnings.get("physics", {}).values()),
+        **csv_cells(m),
     }
 
 
@@ -575,12 +525,17 @@ def compact_results(results: Path) -> None:
     kept = _last_per_trial(every)
     if len(kept) == len(every):
         return
+    _rewrite(results, header, kept)
+
+
+def _rewrite(results: Path, header: list[str], rows: list[dict[str, Any]]) -> None:
+    """Replace ``results`` by ``header`` and ``rows`` (a missing cell empty), through a temporary file and a rename."""
     from nlmpc_mj.outputs.files import write_atomic
 
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=header, extrasaction="ignore", lineterminator="\r\n")
     writer.writeheader()
-    writer.writerows(kept)
+    writer.writerows(rows)
     write_atomic(results, text.getvalue().encode())
 
 
@@ -630,6 +585,9 @@ def _prepare_append(results: Path, header: list[str]) -> bool:
     if not found and ",".join(header).startswith(results.read_text().strip()):  # a header cut short
         os.truncate(results, 0)
         return True
+    if found != header and found == [c for c in header if c not in ADDED_COLUMNS]:  # an older version's file
+        _rewrite(results, header, _parse_rows(results)[1])
+        return False
     if found != header:
         raise OutputError(
             f"{results}: written by a different sweep (its columns differ from this sweep file's); "

@@ -2,12 +2,14 @@
 recordings of failed trials, the sweep command line."""
 
 import csv
+import json
 import os
 import time
 
 import pytest
 from sweeps import SWEEP, Inline, comparable, run, sweep_command
 
+import nlmpc_mj.robustness.runner as runner
 from nlmpc_mj.errors import OutputError
 from nlmpc_mj.robustness.runner import executor, read_results, run_sweep, run_trial
 from nlmpc_mj.robustness.spec import load_sweep, trials
@@ -40,6 +42,60 @@ def test_one_and_two_workers_give_the_same_results_and_resume_completes_a_partia
 def test_noise_changes_the_run_and_the_seed_reproduces_it(sweep, tmp_path):
     rows = {r["index"]: r for r in run(sweep, Inline(), tmp_path / "r.csv")}
     assert rows[0]["integrated_error"] != rows[1]["integrated_error"]  # noise 0 vs 0.02 m
+
+
+OLD_METRIC_COLUMNS = [
+    *("status", "passed", "failure_reason", "error", "integrated_error", "integrated_position_error"),
+    *("final_position_error", "final_heading_error", "settling_time", "solver_failures", "steps", "max_abs_u"),
+    *("max_abs_w", "input_bound_violations", "wheel_slip_max", "wheel_slip_mean", "max_roll", "max_pitch", "tipped"),
+    *("tracking_rms_u", "tracking_rms_w", "computation_overruns", "real_time_factor", "wall_time", "physics_time"),
+    *("solver_time", "other_time", "solver_warnings", "physics_warnings"),
+]
+"""results.csv's metric columns before the warnings' JSON columns and inputs_clipped, written out."""
+
+
+def test_the_columns_are_the_old_ones_then_the_added_ones():
+    assert [*OLD_METRIC_COLUMNS, *runner.ADDED_COLUMNS] == runner.METRIC_COLUMNS
+
+
+def test_a_row_keeps_the_runs_warnings_as_totals_and_as_the_same_counts():
+    metrics = {
+        "status": "completed",
+        "failure_reason": None,
+        "max_abs_input": [1.5, 2.5],
+        "warnings": {"solver": {"Infeasible_Problem_Detected": 2}, "physics": {"mjWARN_BADQACC": 3, "Linesearch": 4}},
+    }
+    row = runner._flatten(metrics)
+    assert row["solver_warnings"] == 2 and row["physics_warnings"] == 7
+    assert json.loads(row["physics_warning_counts"]) == metrics["warnings"]["physics"]
+    assert json.loads(row["solver_warning_counts"]) == metrics["warnings"]["solver"]
+    assert (row["max_abs_u"], row["max_abs_w"]) == (1.5, 2.5) and row["tipped"] is False  # kinematic: no tipping
+    assert row["wheel_slip_max"] is None and row["inputs_clipped"] is None
+
+
+def test_resume_reads_and_extends_a_results_csv_without_the_added_columns(sweep, tmp_path):
+    """A file an older version wrote (its rows' metrics up to physics_warnings): resumed, it is rewritten with the
+    new columns (empty in its rows) and the new rows; it reads as a fresh run's file, the new columns aside."""
+    fresh = run(sweep, Inline(), tmp_path / "fresh.csv")
+    old = tmp_path / "old.csv"
+    with (tmp_path / "fresh.csv").open(newline="") as handle:
+        reader = csv.DictReader(handle)
+        header = [c for c in reader.fieldnames if c not in runner.ADDED_COLUMNS]
+        kept = [row for row in reader if int(row["index"]) < 5]
+    with old.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=header, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(kept)
+    assert runner.completed_indices(old) == set(range(5))
+    rows = run(sweep, Inline(), old, [t for t in trials(sweep) if t.index >= 5])
+    assert (old.read_text().splitlines()[0]).split(",") == list(
+        csv.DictReader((tmp_path / "fresh.csv").open()).fieldnames
+    )
+    added = set(runner.ADDED_COLUMNS)
+    assert [r["inputs_clipped"] for r in rows] == [""] * 5 + [0] * 3
+    assert [{k: v for k, v in r.items() if k not in added} for r in comparable(rows)] == [
+        {k: v for k, v in r.items() if k not in added} for r in comparable(fresh)
+    ]
 
 
 def test_a_broken_trial_is_a_row_with_its_reason():
