@@ -211,3 +211,17 @@ def test_check_output_clips_beyond_round_off_only():
     checked = check_output((np.array([2.1, -3.5]), None), lo, hi, clip=True)
     assert checked.clipped and checked.command.tolist() == [2.0, -3.0]
     assert check_output((np.array([2.1, 0.0]), None), lo, hi, clip=False).command.tolist() == [2.1, 0.0]
+
+
+def test_in_a_sweep_a_bad_output_is_an_error_row_with_the_line_and_no_resume_advice(tmp_path):
+    from nlmpc_mj.robustness.runner import exit_message, run_trial
+
+    path = plugin(tmp_path)
+    trial = {"index": 7, "controller": "bad", "level": "nominal", "seed": 1, "params": {}}
+    overrides = ["controller.type=badout:Bad", 'controller.params={kind = "three"}']
+    row = run_trial(str(path), overrides, trial, 0.05, None)
+    line = f"Bad.compute at sample {AT} (t = 1 s): the input has shape (3,), expected (2,) [u, w]"
+    assert row["status"] == "error" and row["passed"] is False and row["error"] == line and row["steps"] == AT
+    message = exit_message([row])
+    assert message.startswith(f"1 of 1 trials have no result: 1 raised (first: trial 7: {line}); a rerun raises")
+    assert "rerun them with --resume" not in message
