@@ -225,3 +225,19 @@ def test_in_a_sweep_a_bad_output_is_an_error_row_with_the_line_and_no_resume_adv
     message = exit_message([row])
     assert message.startswith(f"1 of 1 trials have no result: 1 raised (first: trial 7: {line}); a rerun raises")
     assert "rerun them with --resume" not in message
+
+
+def test_the_cli_keeps_an_unexpected_exceptions_traceback_off_the_console(tmp_path):
+    path = plugin(tmp_path)
+    out = tmp_path / "out"
+    args = ["run", path, "--set", "controller.type=badout:raises", "--set", "controller.params={}", "--out", out]
+    proc = subprocess.run(
+        [sys.executable, "-m", "nlmpc_mj.cli", *map(str, args), "--no-rrd", "--no-figure"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+    )
+    assert proc.returncode == 1
+    assert proc.stderr == f"error: KeyError: 'no such key' (traceback in {out / 'error.txt'})\n"
+    assert "Traceback (most recent call last):" in (out / "error.txt").read_text()
