@@ -1,13 +1,15 @@
 """nlmpc-mj: does a kinematic-model NLMPC survive a physical robot? A validation harness.
 
 The pieces a user composes (docs/plugins.md): :func:`load_config` reads an experiment,
-:func:`run_experiment` runs it; or build a reference, a controller (any object with ``dt`` and
-``compute``, the :class:`Controller` Protocol) and a plant yourself and join them with :func:`simulate`.
+:func:`with_values` makes a typed variant of it, :func:`run_experiment` runs it; or build a reference, a
+controller (any object with ``dt`` and ``compute``, the :class:`Controller` Protocol) and a plant yourself
+and join them with :func:`simulate`.
 """
 
 from nlmpc_mj.config.experiments import list_experiments
 from nlmpc_mj.config.load import load_config
 from nlmpc_mj.config.schema import ExperimentConfig
+from nlmpc_mj.config.variants import with_values
 from nlmpc_mj.controllers import CONTROLLERS, Controller, SolveRecord, make_controller
 from nlmpc_mj.errors import ConfigError, NlmpcMjError
 from nlmpc_mj.loggers import Logger, NullLogger
@@ -41,5 +43,6 @@ __all__ = [
     "make_reference",
     "run_experiment",
     "simulate",
+    "with_values",
     "write_outputs",
 ]

@@ -290,13 +290,14 @@ def _fidelity(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from nlmpc_mj.config.load import load_config
-    from nlmpc_mj.loop import run_experiment
+    from nlmpc_mj.loop import build_controller, run_experiment
     from nlmpc_mj.metrics import warnings_line
     from nlmpc_mj.outputs.files import prepare_output_dir, prepare_output_file, write_outputs
 
     if args.no_rrd and (args.save is not None or args.spawn or args.connect):
         raise ConfigError("--no-rrd", "", "contradicts --save, --spawn and --connect; give one or the other")
     cfg = load_config(args.config, args.overrides)  # a path or an experiment name, as the Python API
+    built = build_controller(cfg)  # once, before anything is written: a plug-in that does not build is exit 2
     out = prepare_output_dir(args.out if args.out is not None else Path("runs") / cfg.name)
     logger = None
     if not args.no_rrd:
@@ -311,7 +312,7 @@ def _run(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         logger = RerunLogger(sink, display_rate=args.display_rate)
     with _stop_on_signals() as should_stop:
-        result = run_experiment(cfg, logger, should_stop)
+        result = run_experiment(cfg, logger, should_stop, built)
     write_outputs(result, out, figure=not args.no_figure)
     m = result.metrics
     print(

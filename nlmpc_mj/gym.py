@@ -22,7 +22,7 @@ from gymnasium import spaces
 
 from nlmpc_mj.config.experiments import DEFAULT_EXPERIMENT
 from nlmpc_mj.config.load import find_experiment, load_config, read_toml
-from nlmpc_mj.config.schema import ExperimentConfig, MismatchConfig
+from nlmpc_mj.config.schema import ExperimentConfig, MismatchConfig, MpcOptions
 from nlmpc_mj.errors import ConfigError
 from nlmpc_mj.loop import delay_steps
 from nlmpc_mj.plants import Plant, make_plant, mujoco_plant
@@ -104,7 +104,9 @@ class DiffDriveEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self._distributions, self._where = _distributions(randomize)
         self._check_keys()
         ctrl = self._base.controller
-        self._Q, self._P, self._R = (np.array(W, dtype=float) for W in (ctrl.Q, ctrl.P, ctrl.R))
+        # criterion (5)'s weights: an MPC's (or a plug-in's); a feedback law has none, and takes the defaults
+        weights = ctrl if isinstance(ctrl, MpcOptions) else MpcOptions(dt=ctrl.dt, control_horizon=1)
+        self._Q, self._P, self._R = (np.array(W, dtype=float) for W in (weights.Q, weights.P, weights.R))
         self._every = round(self._base.control_dt / self._base.plant.timestep)
         self.steps = round(self._base.duration / self._base.control_dt)
         """Steps (control samples) of an episode; the episode is truncated after the last."""

@@ -19,8 +19,19 @@ from nlmpc_mj.references import Reference, make_reference
 from nlmpc_mj.result import ControlTrace, Metrics, Result
 
 
+def build_controller(config: ExperimentConfig) -> tuple[Reference, Controller]:
+    """The reference and the controller of a config, built once: a plug-in that does not build is a
+    ConfigError here, before a run writes anything."""
+    horizon = config.controller.prediction_horizon * config.control_dt
+    reference = make_reference(config.reference, config.duration + horizon + 1.0)
+    return reference, make_controller(config, reference)
+
+
 def run_experiment(
-    config: ExperimentConfig, logger: Logger | None = None, should_stop: Callable[[], bool] | None = None
+    config: ExperimentConfig,
+    logger: Logger | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    built: tuple[Reference, Controller] | None = None,
 ) -> Result:
     """Run one experiment from its config and return its metrics and trajectories.
 
@@ -29,10 +40,9 @@ def run_experiment(
         logger: Where to send samples as they happen; nothing by default.
         should_stop: Polled every control sample; True ends the run as "interrupted" (the CLI sets it
             on SIGINT and SIGTERM).
+        built: The config's reference and controller, if already built (:func:`build_controller`).
     """
-    horizon = config.controller.prediction_horizon * config.control_dt
-    reference = make_reference(config.reference, config.duration + horizon + 1.0)
-    controller = make_controller(config, reference)
+    reference, controller = built if built is not None else build_controller(config)
     plant = make_plant(config)
     return simulate(config, plant, controller, reference, logger or NullLogger(), should_stop)
 

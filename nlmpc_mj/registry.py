@@ -43,19 +43,25 @@ def is_plugin(name: str) -> bool:
 
 @dataclass(frozen=True)
 class Entry(Generic[F]):
-    """A registered name.
+    """A registered name: a factory and its own options class (safe-control-gym's entry point and config
+    entry point; mjlab's term and its cfg).
 
     Attributes:
         name: What a config gives as its type.
         factory: What builds it (the kind's contract; docs/plugins.md).
         summary: One line for error messages and docs.
         shipped: Part of nlmpc-mj (not an entry point or a plug-in).
+        config_class: The frozen dataclass of its options (its table's keys), or None for a controller that
+            takes criterion (5)'s keys and checked ``params`` (:class:`nlmpc_mj.config.options.PluginConfig`).
+        point: The entry point it was read from, if any (loaded when first needed).
     """
 
     name: str
     factory: F
     summary: str
     shipped: bool = True
+    config_class: type | None = None
+    point: importlib.metadata.EntryPoint | None = None
 
 
 class Registry(Generic[F]):
@@ -72,8 +78,17 @@ class Registry(Generic[F]):
         self._entries: dict[str, Entry[F]] = {}
         self._entry_points_read = False
 
-    def register(self, name: str, factory: F, summary: str = "", *, shipped: bool = False) -> F:
+    def register(
+        self, name: str, factory: F, summary: str = "", *, shipped: bool = False, config_class: type | None = None
+    ) -> F:
         """Register ``factory`` as ``name`` in this process (for every process: an entry point).
+
+        Args:
+            name: The type a config gives.
+            factory: What builds it.
+            summary: One line for messages and docs.
+            shipped: Part of nlmpc-mj.
+            config_class: Its options dataclass (see :class:`Entry`).
 
         Raises:
             ValueError: ``name`` is taken, or has the ``module:attr`` form.
@@ -82,7 +97,7 @@ class Registry(Generic[F]):
             raise ValueError(f"{self.kind} name {name!r} must be a plain word, not module:attr")
         if name in self._entries:
             raise ValueError(f"{self.kind} {name!r} is registered already")
-        self._entries[name] = Entry(name, factory, summary, shipped)
+        self._entries[name] = Entry(name, factory, summary, shipped, config_class)
         return factory
 
     def names(self) -> list[str]:
@@ -125,6 +140,20 @@ class Registry(Generic[F]):
             return self.entry(name).factory
         return load_attr(name, search)
 
+    def target(self, name: str, search: Sequence[str] = ()) -> Callable[..., Any]:
+        """What :meth:`resolve` gives, with an entry point's object loaded (not its lazy factory): the callable
+        whose ``Params`` or signature says what it takes.
+
+        Raises:
+            PluginError: as :meth:`resolve`, or an entry point that does not load.
+        """
+        if is_plugin(name):
+            return load_attr(name, search)
+        entry = self.entry(name)
+        if entry.point is None:
+            return entry.factory
+        return _load(entry.point)
+
     def _read_entry_points(self) -> None:
         if self._entry_points_read:
             return
@@ -132,20 +161,23 @@ class Registry(Generic[F]):
         for point in importlib.metadata.entry_points(group=self.group):
             if point.name not in self._entries and not is_plugin(point.name):
                 factory = typing.cast(F, _lazy(point))
-                self._entries[point.name] = Entry(point.name, factory, f"entry point {point.value}", False)
+                self._entries[point.name] = Entry(point.name, factory, f"entry point {point.value}", False, None, point)
 
 
 def _lazy(point: importlib.metadata.EntryPoint) -> Callable[..., Any]:
     """A factory that loads an entry point when first called (so that listing names imports nothing)."""
 
     def factory(*args: Any, **kwargs: Any) -> Any:
-        try:
-            target = point.load()
-        except Exception as exc:
-            raise PluginError(f"entry point {point.name} = {point.value!r} does not load: {_one_line(exc)}") from None
-        return target(*args, **kwargs)
+        return _load(point)(*args, **kwargs)
 
     return factory
+
+
+def _load(point: importlib.metadata.EntryPoint) -> Callable[..., Any]:
+    try:
+        return typing.cast(Callable[..., Any], point.load())
+    except Exception as exc:
+        raise PluginError(f"entry point {point.name} = {point.value!r} does not load: {_one_line(exc)}") from None
 
 
 def load_attr(spec: str, search: Iterable[str] = ()) -> Callable[..., Any]:

@@ -12,13 +12,14 @@ from plugin_example import write_plugin
 
 import nlmpc_mj
 from nlmpc_mj import ConfigError, load_config
+from nlmpc_mj.loop import build_controller
 
 
 @pytest.fixture(autouse=True)
 def fresh_modules():
     """Each test writes its own plug-in modules of the same names: import them anew (Python caches modules)."""
     yield
-    for name in ("gotogoal", "recorded", "otherctrl", "broken", "picky", "exiter"):
+    for name in ("gotogoal", "recorded", "otherctrl", "broken", "picky", "exiter", "fixed", "counted", "typed"):
         sys.modules.pop(name, None)
 
 
@@ -29,6 +30,12 @@ def cli(*args, cwd):
     return subprocess.run(
         [sys.executable, "-m", "nlmpc_mj.cli", *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=300
     )
+
+
+def load_and_build(path, overrides=()):
+    """The config and its controller, as a run builds it (a plug-in is built only then)."""
+    cfg = load_config(path, list(overrides))
+    return cfg, build_controller(cfg)[1]
 
 
 def direct(path, overrides=()):
@@ -90,7 +97,12 @@ def test_a_plugin_that_raises_during_the_run_ends_it_as_an_error(tmp_path):
         ("controller.type=gotogoal:Nope", "controller.type", "has no attribute 'Nope'"),
         ("controller.type=gotogoal:NOT_CALLABLE", "controller.type", "gotogoal:NOT_CALLABLE is a int, not callable"),
         ("controller.type=gotogoal:NoCompute", "controller.type", "returned a NoCompute without a compute(t, state)"),
-        ("controller.params.k_gamma=1.0", "controller.params", "got an unexpected keyword argument 'k_gamma'"),
+        (
+            "controller.params.k_gamma=1.0",
+            "controller.params.k_gamma",
+            "gotogoal:GoToGoal takes no keyword 'k_gamma'; valid keys: k_alpha, k_beta, k_rho",
+        ),
+        ("controller.params.k_rho=[1]", "controller.params.k_rho", "expected a number, got [1]"),
         ("controller.type=go-to:X", "controller.type", "is not module:attr"),
         ("controller.type=mpc", "controller.type", "unknown type 'mpc'; valid: nlmpc, linearised, samson, astolfi"),
     ],
@@ -101,7 +113,7 @@ def test_a_bad_plugin_is_a_one_line_config_error(tmp_path, override, key, proble
     if key == "controller.type":  # a plug-in of other keywords than the file's GoToGoal
         path.write_text(path.read_text().replace("k_rho = 1.0\nk_alpha = 3.0\nk_beta = -1.5\n", ""))
     with pytest.raises(ConfigError) as info:
-        load_config(path, [override])
+        load_and_build(path, [override])
     assert info.value.key == key
     assert problem in info.value.problem
     assert "\n" not in str(info.value)
@@ -174,8 +186,9 @@ def test_a_params_value_the_plugin_rejects_names_the_override(tmp_path):
         "        if k_rho > 5:\n            raise ValueError(f'k_rho: must be <= 5, got {k_rho}')\n"
         "        super().__init__(config, reference, k_rho=k_rho, **rest)\n"
     )
+    cfg = load_config(path, ["controller.type=picky:Picky", "controller.params.k_rho=9.0"])  # not built yet
     with pytest.raises(ConfigError) as info:
-        load_config(path, ["controller.type=picky:Picky", "controller.params.k_rho=9.0"])
+        build_controller(cfg)
     assert info.value.override == "controller.params.k_rho=9.0"
     assert (
         info.value.problem == "picky:Picky(config, reference, **params) raised ValueError: k_rho: must be <= 5, got 9.0"
@@ -205,3 +218,97 @@ def test_a_plugin_that_exits_on_import_is_a_config_error(tmp_path):
     done = cli("run", path, "--set", "controller.type=exiter:X", "--out", tmp_path / "out", cwd=tmp_path)
     assert done.returncode == 2
     assert "module 'exiter' does not import: SystemExit" in done.stderr and done.stderr.count("\n") == 1
+
+
+FIXED = """
+class Fixed:
+    dt = 0.05
+
+    def __init__(self, config, reference):
+        pass
+
+    def compute(self, t, state):
+        return [0.0, 0.0], None
+"""
+
+
+@pytest.mark.parametrize(
+    ("overrides", "source", "override"),
+    [
+        (["controller.type=fixed:Fixed", "controller.params={}", "controller.dt=0.1"], "--set", "controller.dt=0.1"),
+        (["controller.type=fixed:Fixed", "controller.params={}"], "file", None),
+    ],
+)
+def test_a_plugins_dt_other_than_the_configs_is_blamed_on_what_gave_it(tmp_path, overrides, source, override):
+    """The plug-in runs at 0.05 s whatever the config says: the contract is checked when the run builds it, against
+    the --set that gave controller.dt, else the file (which gives 0.05 here: then the file's dt is right, so the
+    file is changed to 0.1)."""
+    path = write_plugin(tmp_path)
+    (tmp_path / "fixed.py").write_text(FIXED)
+    if source == "file":
+        path.write_text(path.read_text().replace("dt = 0.05", "dt = 0.1"))
+    cfg = load_config(path, overrides)  # the loader builds nothing: the config is valid as data
+    with pytest.raises(ConfigError) as info:
+        build_controller(cfg)
+    assert info.value.key == "controller.dt" and info.value.override == override
+    assert info.value.source == ("--set" if override else str(path))
+    assert info.value.problem == "fixed:Fixed returned a controller with dt 0.05 s, not controller.dt (0.1 s)"
+
+
+COUNTED = """
+import os
+from gotogoal import GoToGoal
+
+
+class Counted(GoToGoal):
+    def __init__(self, config, reference, log="", **gains):
+        with open(log, "a") as handle:
+            handle.write(f"{os.getpid()}\\n")
+        super().__init__(config, reference, **gains)
+"""
+
+
+def test_a_run_builds_its_plugin_once_and_the_loader_never(tmp_path):
+    path = write_plugin(tmp_path)
+    (tmp_path / "counted.py").write_text(COUNTED)
+    log = tmp_path / "builds.log"
+    overrides = ["controller.type=counted:Counted", f"controller.params.log={str(log)!r}"]
+    cfg = load_config(path, overrides)
+    assert not log.exists()  # loading checked the params against the signature, and built nothing
+    nlmpc_mj.run_experiment(cfg)
+    assert len(log.read_text().splitlines()) == 1
+    done = cli(
+        "run", path, *[a for o in overrides for a in ("--set", o)], "--out", tmp_path / "out", "--no-rrd", cwd=tmp_path
+    )
+    assert done.returncode == 0, done.stderr
+    assert len(log.read_text().splitlines()) == 2  # the CLI's run: one build more
+
+
+def test_a_sweep_builds_a_plugin_once_per_trial(tmp_path):
+    """Loading the sweep (its probes of every key) builds nothing; each trial builds its controller once."""
+    from nlmpc_mj.robustness.runner import run_sweep
+    from nlmpc_mj.robustness.spec import load_sweep, trials
+
+    write_plugin(tmp_path)
+    (tmp_path / "counted.py").write_text(COUNTED)
+    log = tmp_path / "builds.log"
+    sweep_file = tmp_path / "sweep.toml"
+    sweep_file.write_text(
+        f'base = "gotogoal.toml"\nseed = 1\n[controllers]\nc = {{ "controller.type" = "counted:Counted", '
+        f'"controller.params" = {{ log = {str(log)!r} }} }}\n[grid]\n"plant.mismatch.sensor_noise_std" = '
+        "[[0.0, 0.0, 0.0], [0.001, 0.001, 0.002], [0.002, 0.002, 0.004]]\n"
+    )
+    sweep = load_sweep(sweep_file)
+    assert not log.exists()
+    (tmp_path / "out").mkdir()
+    with executor_inline() as pool:
+        rows = run_sweep(sweep, trials(sweep), pool, tmp_path / "out" / "results.csv", rrd_mode="none")
+    assert [r["status"] for r in rows] == ["completed"] * 3
+    assert len(log.read_text().splitlines()) == 3
+
+
+def executor_inline():
+    """A pool of one worker process: the trials' configs cross a process boundary, pickled."""
+    from nlmpc_mj.robustness.runner import executor
+
+    return executor(1)

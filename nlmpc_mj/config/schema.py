@@ -1,7 +1,8 @@
 """Experiment configs: frozen dataclasses, one per component, with their defaults and documentation.
 
-Configs are data (TOML). They are parsed and validated once, in :mod:`nlmpc_mj.config.load`; every
-other module receives these dataclasses and may trust them.
+Configs are data (TOML). They are parsed and validated once, in :mod:`nlmpc_mj.config.load` (variants of a
+config: :mod:`nlmpc_mj.config.variants`); every other module receives these dataclasses and may trust them.
+The controllers' options classes are in :mod:`nlmpc_mj.config.options` (re-exported here).
 
 These are the resolved types: a default that depends on other keys (the controller's ``dt`` and
 ``control_horizon``, the plant's ``timestep``) has no default here, and the loader fills it in before it
@@ -13,253 +14,65 @@ Built by hand, those fields are required keyword arguments.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Literal
 
-Matrix = tuple[tuple[float, ...], ...]
-"""A square matrix, row-major. TOML accepts a scalar (times identity), a diagonal or full rows."""
+from nlmpc_mj.config.options import (
+    FEEDBACK_TYPES,
+    MPC_TYPES,
+    AstolfiConfig,
+    ControllerConfig,
+    ControllerOptions,
+    ControllerType,
+    Discretisation,
+    FeedbackLawOptions,
+    LinearisedConfig,
+    Matrix,
+    MpcOptions,
+    Params,
+    PluginConfig,
+    PredictionModel,
+    QpSolverName,
+    SamsonConfig,
+    SolverName,
+    Transcription,
+    doc,
+)
+from nlmpc_mj.config.origin import Provenance
 
-ControllerType = str
-"""A registered controller name (nlmpc_mj.controllers.CONTROLLERS) or a ``module:attr`` plug-in."""
-SolverName = Literal["sqp", "ipopt", "rti"]
-QpSolverName = Literal["daqp", "qrqp"]
-Transcription = Literal["single_shooting", "multiple_shooting"]
-Discretisation = Literal["exact", "rk4"]
-PredictionModel = Literal["kinematic", "dynamic"]
-
-
-def _eye(n: int, value: float) -> Matrix:
-    return tuple(tuple(value if i == j else 0.0 for j in range(n)) for i in range(n))
-
-
-MPC_TYPES: tuple[ControllerType, ...] = ("nlmpc", "linearised")
-"""The shipped predictive controllers: sampled at ``dt``, solving an optimisation."""
-FEEDBACK_TYPES: tuple[ControllerType, ...] = ("samson", "astolfi")
-"""The shipped feedback laws: sampled at the plant's step, stabilising a setpoint only."""
-
-
-def doc(text: str, **extra: object) -> dict[str, object]:
-    """Field metadata: the documentation string and validation hints used by the loader.
-
-    The hints: ``positive`` (> 0), ``minimum`` (>=), ``bound`` (absolute value <=), each applied to every
-    number of the value; ``interval`` (a [lower, upper] pair, lower < upper); ``matrix`` (n: a scalar, a
-    diagonal or n rows of n in TOML) and ``psd`` (symmetric positive semi-definite); ``expression`` (a
-    formula in t, :mod:`nlmpc_mj.config.expression`); ``mujoco`` (needs ``plant.type = "mujoco"`` when not
-    nominal); ``words`` (strings the file may give instead of the value, which the loader resolves, so that
-    they are not in the type).
-    """
-    return {"doc": text, **extra}
-
-
-@dataclass(frozen=True)
-class ControllerConfig:
-    """The controller: the paper's NLMPC, the linearised MPC, one of the feedback laws, or a plug-in."""
-
-    type: ControllerType = field(
-        default="nlmpc",
-        metadata=doc(
-            "Which controller: nlmpc, linearised, samson, astolfi, a name an installed package registers "
-            "(entry-point group nlmpc_mj.controllers), or 'module:attr', a plug-in called as "
-            "attr(config, reference, **params) (docs/plugins.md).",
-            registry="controller name",
-        ),
-    )
-    params: dict[str, Any] = field(
-        default_factory=dict,
-        metadata=doc(
-            "A plug-in's keyword arguments ([controller.params], any TOML values); its callable checks them. "
-            "Only for a plug-in or an entry-point controller: the shipped controllers take the keys here.",
-            table=True,
-        ),
-    )
-    plugin_path: tuple[str, ...] = field(
-        default=(),
-        metadata=doc(
-            "Folders put first on sys.path to import a 'module:attr' type, relative to the config file. "
-            "The loader adds the config file's folder (and a sweep file's) after them, and stores them all "
-            "absolute, so that a sweep's workers import the plug-in too.",
-            strings=True,
-        ),
-    )
-    dt: float = field(
-        kw_only=True,
-        metadata=doc(
-            "Sample time in [s]. Default: the plant timestep for feedback laws, 0.2 for the rest.",
-            positive=True,
-        ),
-    )
-    prediction_horizon: int = field(default=10, metadata=doc("p, in samples.", minimum=1))
-    control_horizon: int = field(kw_only=True, metadata=doc("m <= p, in samples. Default: p.", minimum=1))
-    Q: Matrix = field(default=_eye(3, 1.0), metadata=doc("State error weight (3x3).", matrix=3, psd=True))
-    P: Matrix = field(default=_eye(2, 0.0), metadata=doc("Input weight (2x2).", matrix=2, psd=True))
-    R: Matrix = field(default=_eye(2, 0.1), metadata=doc("Input-change weight (2x2).", matrix=2, psd=True))
-    weight_growth: float = field(
-        default=1.0,
-        metadata=doc("gamma: stage l is weighted gamma^(l-1) Q (2 = exponential).", positive=True),
-    )
-    terminal_weight: Matrix = field(
-        default=_eye(3, 0.0), metadata=doc("Omega, terminal error weight (3x3).", matrix=3, psd=True)
-    )
-    terminal_constraint: bool = field(
-        default=False, metadata=doc("Impose x(k+p|k) = r(k+p) as an equality constraint.")
-    )
-    u_bounds: tuple[float, float] = field(
-        default=(-2.0, 2.0), metadata=doc("Forward speed bounds in [m/s].", interval=True)
-    )
-    w_bounds: tuple[float, float] = field(
-        default=(-3.0, 3.0), metadata=doc("Turn rate bounds in [rad/s].", interval=True)
-    )
-    du_max: tuple[float, float] | None = field(
-        default=None,
-        metadata=doc(
-            "Input-rate bounds |du(k+l)| per sample, [m/s, rad/s]; none if absent. 'robot': what the robot's "
-            "nominal torque, inertia and grip allow in one sample of dt (nlmpc_mj.robot.limits; "
-            "docs/robot_limits.md), resolved to numbers at load time, the same on either plant.",
-            positive=True,
-            words=("robot",),
-        ),
-    )
-    lateral_accel_max: float | None = field(
-        default=None,
-        metadata=doc(
-            "Bound on |u w| in [m/s^2] (the centripetal acceleration) for every predicted input u(k+1) .. "
-            "u(k+m); none if absent. 'robot': a share of the robot's lateral grip (nlmpc_mj.robot.limits), "
-            "resolved to a number at load time. The linearised MPC imposes it linearised at u(k).",
-            positive=True,
-            words=("robot",),
-        ),
-    )
-    position_box: tuple[float, float, float, float] | None = field(
-        default=None,
-        metadata=doc("State constraint on the predicted position: [x_min, x_max, y_min, y_max] in [m]."),
-    )
-    solver: SolverName = field(
-        default="sqp",
-        metadata=doc(
-            "sqp (sqpmethod with a Gauss-Newton Hessian; as the paper), ipopt (exact Hessian, the "
-            "reference), or rti (one Gauss-Newton SQP iteration per sample, real-time iteration)."
-        ),
-    )
-    qp_solver: QpSolverName = field(
-        default="daqp",
-        metadata=doc(
-            "QP solver of sqp and rti, and of the linearised MPC: daqp (dual active set, dense) or qrqp "
-            "(CasADi's active set). Default: daqp; for type linearised, qrqp (with 2000 iterations)."
-        ),
-    )
-    qp_retry: bool = field(
-        default=True,
-        metadata=doc("sqp/rti with daqp: retry a failed solve with qrqp before falling back on the last plan."),
-    )
-    line_search_steps: int | None = field(
-        default=None,
-        metadata=doc(
-            "sqp: backtracking steps of the line search before a step is taken anyway (sqpmethod "
-            "max_iter_ls). Default: 10 with daqp, 3 with qrqp (and in the qrqp retry).",
-            minimum=1,
-        ),
-    )
-    stationarity_tol: float = field(
-        default=1e-6,
-        metadata=doc(
-            "sqp: stop when the Lagrangian gradient's largest entry is below this (sqpmethod tol_du); "
-            "ipopt keeps its own defaults.",
-            positive=True,
-        ),
-    )
-    jit: bool = field(
-        default=True,
-        metadata=doc(
-            "sqp and rti: compile f, g, their Jacobian and the Gauss-Newton Hessian to C with the system "
-            "compiler ($CC, $CFLAGS), cached between runs ($NLMPC_MJ_CACHE or ~/.cache/nlmpc-mj); they run "
-            "interpreted if there is no compiler. ipopt, the reference, always runs interpreted."
-        ),
-    )
-    transcription: Transcription = field(
-        default="single_shooting",
-        metadata=doc("single_shooting (the paper's sequential) or multiple_shooting (simultaneous)."),
-    )
-    discretisation: Discretisation = field(
-        default="exact", metadata=doc("exact unicycle step for held inputs, or RK4 with substeps.")
-    )
-    rk4_substeps: int = field(default=4, metadata=doc("RK4 substeps per sample.", minimum=1))
-    model: PredictionModel = field(
-        default="kinematic",
-        metadata=doc(
-            "The NLMPC's prediction model. kinematic: the unicycle with velocity inputs (the paper's). dynamic: "
-            "the paper's dynamic input extension, states (x, y, theta, u, w) and inputs the accelerations "
-            "(a [m/s^2], alpha [rad/s^2]) held over each sample; the plant still receives velocity commands, "
-            "the predicted velocity at the end of the first sample; u_bounds and w_bounds bound the predicted "
-            "velocities; P weighs them and R weighs dt times the accelerations (docs/controller.md). nlmpc only.",
-        ),
-    )
-    accel_max: tuple[float, float] | None = field(
-        default=None,
-        metadata=doc(
-            "model = dynamic: bounds on |a| [m/s^2] and |alpha| [rad/s^2]. 'robot' (the default with model = "
-            "dynamic): the robot's per-sample rate bound of du_max = 'robot' spread over the sample, "
-            "du_max(dt) / dt (docs/controller.md), resolved to numbers at load time. None (built by hand): no "
-            "bound. A du_max also bounds dt times the accelerations.",
-            positive=True,
-            words=("robot",),
-        ),
-    )
-    max_iter: int = field(default=200, metadata=doc("Solver iteration limit per solve.", minimum=1))
-    saturate: bool = field(
-        default=False,
-        metadata=doc("Clip feedback laws to the input bounds (the paper's laws run unbounded)."),
-    )
-    delay_compensation: bool = field(
-        default=False,
-        metadata=doc(
-            "Predict the state forward over assumed_delay before each solve, with the inputs already sent (or "
-            "the odometry, with an estimator); with plant.mismatch.computation_delay = 'measured', also over the "
-            "last solve's time, from where the robot will be when its input applies (docs/estimation.md)."
-        ),
-    )
-    assumed_delay: float | None = field(
-        default=None,
-        metadata=doc(
-            "The measurement delay the controller believes in, in [s] (not read from the plant's mismatch); "
-            "needed by delay_compensation, and ignored without it (so that a sweep can set it for every "
-            "controller, e.g. linked to the measurement delay).",
-            minimum=0.0,
-        ),
-    )
-    samson_k1: float = field(default=1.0, metadata=doc("Samson gain on x.", positive=True))
-    samson_k2: float = field(default=1.0, metadata=doc("Samson gain on z.", positive=True))
-    astolfi_k: float = field(default=1.0, metadata=doc("Astolfi k.", positive=True))
-    astolfi_p2: float = field(default=25.0, metadata=doc("Astolfi p2."))
-    astolfi_p3: float = field(default=-5.0, metadata=doc("Astolfi p3."))
-
-    @property
-    def input_lower(self) -> tuple[float, float]:
-        """Lower input bounds (u [m/s], w [rad/s])."""
-        return (self.u_bounds[0], self.w_bounds[0])
-
-    @property
-    def input_upper(self) -> tuple[float, float]:
-        """Upper input bounds (u [m/s], w [rad/s])."""
-        return (self.u_bounds[1], self.w_bounds[1])
-
-    @property
-    def is_mpc(self) -> bool:
-        """True for the shipped predictive controllers (sampled at dt, solving an optimisation)."""
-        return self.type in MPC_TYPES
-
-    @property
-    def is_feedback_law(self) -> bool:
-        """True for the shipped feedback laws (sampled at the plant step, stabilising a setpoint only)."""
-        return self.type in FEEDBACK_TYPES
-
-    @property
-    def may_predict(self) -> bool:
-        """True where solve records may come (the MPCs, and any controller nlmpc-mj does not ship)."""
-        return not self.is_feedback_law
-
-    @property
-    def m(self) -> int:
-        """The control horizon m (the paper's name for ``control_horizon``)."""
-        return self.control_horizon
+__all__ = [
+    "ESTIMATED_PARAMETERS",
+    "FEEDBACK_TYPES",
+    "MPC_TYPES",
+    "REFERENCE_TYPES",
+    "AstolfiConfig",
+    "CircleReference",
+    "ControllerConfig",
+    "ControllerOptions",
+    "ControllerType",
+    "Discretisation",
+    "EstimatorConfig",
+    "ExperimentConfig",
+    "FeedbackLawOptions",
+    "FigureEightReference",
+    "LinearisedConfig",
+    "Matrix",
+    "MismatchConfig",
+    "MpcOptions",
+    "Params",
+    "PlantConfig",
+    "PluginConfig",
+    "PredictionModel",
+    "Provenance",
+    "PushConfig",
+    "QpSolverName",
+    "ReferenceConfig",
+    "SamsonConfig",
+    "SetpointReference",
+    "SolverName",
+    "Transcription",
+    "VelocityReference",
+    "doc",
+]
 
 
 @dataclass(frozen=True)
@@ -477,10 +290,15 @@ class ExperimentConfig:
         default=(0.1, 0.1), metadata=doc("u(k) before the first sample, [m/s, rad/s].")
     )
     seed: int = field(default=0, metadata=doc("Seed of every random draw of the run.", minimum=0))
-    controller: ControllerConfig = field(kw_only=True)
+    controller: ControllerOptions = field(
+        kw_only=True,
+        metadata=doc("The controller; its type chooses its options class (nlmpc_mj.config.options)."),
+    )
     reference: ReferenceConfig = field(default_factory=SetpointReference)
     plant: PlantConfig = field(kw_only=True)
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    provenance: Provenance = field(default_factory=Provenance, compare=False, repr=False, metadata={"internal": True})
+    """Where each value came from (the file, a --set, a variant), for errors found after loading; not a key."""
 
     @property
     def control_dt(self) -> float:

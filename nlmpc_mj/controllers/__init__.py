@@ -2,23 +2,46 @@
 
 Each is built by a factory ``factory(config, reference, **params) -> Controller`` looked up in
 :data:`CONTROLLERS` by ``controller.type``: a shipped name, an installed package's entry point (group
-``nlmpc_mj.controllers``) or a ``module:attr`` plug-in (docs/plugins.md).
+``nlmpc_mj.controllers``) or a ``module:attr`` plug-in (docs/plugins.md). Each shipped entry names its
+options class (:mod:`nlmpc_mj.config.options`), which ``[controller]`` is read into.
 """
 
 from __future__ import annotations
 
 import numbers
+import typing
 from collections.abc import Callable
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
-from nlmpc_mj.config.schema import ExperimentConfig
+from nlmpc_mj.config.origin import Origin
+from nlmpc_mj.config.schema import (
+    AstolfiConfig,
+    ControllerConfig,
+    ControllerOptions,
+    ExperimentConfig,
+    LinearisedConfig,
+    PluginConfig,
+    SamsonConfig,
+)
 from nlmpc_mj.controllers.base import Controller, SolveRecord
+from nlmpc_mj.errors import ConfigError
 from nlmpc_mj.references import Reference, Setpoint
 from nlmpc_mj.registry import PluginError, Registry
 
-__all__ = ["CONTROLLERS", "Controller", "ControllerFactory", "SolveRecord", "check_controller", "make_controller"]
+O = TypeVar("O", bound=ControllerOptions)
+
+__all__ = [
+    "CONTROLLERS",
+    "ConfigError",
+    "Controller",
+    "ControllerFactory",
+    "SolveRecord",
+    "check_controller",
+    "make_controller",
+    "options",
+]
 
 ControllerFactory = Callable[..., Controller]
 """``factory(config: ExperimentConfig, reference: Reference, **params) -> Controller``."""
@@ -27,17 +50,31 @@ CONTROLLERS: Registry[ControllerFactory] = Registry("controller.type", "nlmpc_mj
 """The controllers a config can name."""
 
 
+def options(cfg: ExperimentConfig, cls: type[O]) -> O:
+    """``cfg.controller`` as the options class ``cls`` its entry names (the loader guarantees it).
+
+    Raises:
+        TypeError: a config built by hand with another controller's options.
+    """
+    if not isinstance(cfg.controller, cls):
+        raise TypeError(
+            f"controller.type {cfg.controller.type!r} needs {cls.__name__}, got {type(cfg.controller).__name__}"
+        )
+    return cfg.controller
+
+
 def _nlmpc(cfg: ExperimentConfig, reference: Reference) -> Controller:
     from nlmpc_mj.controllers.nlmpc import Nlmpc
 
     # With estimated parameters the prediction model takes the estimated input map (the loop sets it).
-    return Nlmpc(cfg.controller, reference, np.array(cfg.initial_input), adaptive=bool(cfg.estimator.estimate))
+    ctrl = options(cfg, ControllerConfig)
+    return Nlmpc(ctrl, reference, np.array(cfg.initial_input), adaptive=bool(cfg.estimator.estimate))
 
 
 def _linearised(cfg: ExperimentConfig, reference: Reference) -> Controller:
     from nlmpc_mj.controllers.linearised import LinearisedMpc
 
-    return LinearisedMpc(cfg.controller, reference, np.array(cfg.initial_input))
+    return LinearisedMpc(options(cfg, LinearisedConfig), reference, np.array(cfg.initial_input))
 
 
 def _setpoint(reference: Reference, name: str) -> Setpoint:
@@ -49,32 +86,62 @@ def _setpoint(reference: Reference, name: str) -> Setpoint:
 def _samson(cfg: ExperimentConfig, reference: Reference) -> Controller:
     from nlmpc_mj.controllers.feedback import Samson
 
-    return Samson(cfg.controller, _setpoint(reference, "samson"))
+    return Samson(options(cfg, SamsonConfig), _setpoint(reference, "samson"))
 
 
 def _astolfi(cfg: ExperimentConfig, reference: Reference) -> Controller:
     from nlmpc_mj.controllers.feedback import Astolfi
 
-    return Astolfi(cfg.controller, _setpoint(reference, "astolfi"))
+    return Astolfi(options(cfg, AstolfiConfig), _setpoint(reference, "astolfi"))
 
 
-CONTROLLERS.register("nlmpc", _nlmpc, "the paper's nonlinear MPC", shipped=True)
-CONTROLLERS.register("linearised", _linearised, "the successively linearised MPC", shipped=True)
-CONTROLLERS.register("samson", _samson, "Samson's time-varying feedback (setpoints)", shipped=True)
-CONTROLLERS.register("astolfi", _astolfi, "Astolfi's discontinuous feedback (setpoints)", shipped=True)
+CONTROLLERS.register("nlmpc", _nlmpc, "the paper's nonlinear MPC", shipped=True, config_class=ControllerConfig)
+CONTROLLERS.register(
+    "linearised", _linearised, "the successively linearised MPC", shipped=True, config_class=LinearisedConfig
+)
+CONTROLLERS.register(
+    "samson", _samson, "Samson's time-varying feedback (setpoints)", shipped=True, config_class=SamsonConfig
+)
+CONTROLLERS.register(
+    "astolfi", _astolfi, "Astolfi's discontinuous feedback (setpoints)", shipped=True, config_class=AstolfiConfig
+)
 
 
 def make_controller(cfg: ExperimentConfig, reference: Reference) -> Controller:
-    """Build the controller a config names, bound to its reference.
+    """Build the controller a config names, bound to its reference: once per run (the loader only checks a
+    plug-in's params; what needs the built object is checked here).
 
     Raises:
-        PluginError: a plug-in cannot be loaded, or what it returns is not a controller (the loader
-            reports these as config errors before any run).
+        ConfigError: a plug-in that does not load, rejects its config (raises while it is built: its message
+            in one line), or returns no controller (no ``compute``, or a ``dt`` other than controller.dt);
+            against the file or the ``--set`` that gave the key.
     """
     ctrl = cfg.controller
-    factory = CONTROLLERS.resolve(ctrl.type, ctrl.plugin_path)
-    built = factory(cfg, reference, **ctrl.params)
-    return check_controller(built, ctrl.type, ctrl.dt)
+    if not isinstance(ctrl, PluginConfig):
+        return CONTROLLERS.resolve(ctrl.type)(cfg, reference)
+    origin = Origin(cfg.provenance)
+    try:
+        factory = CONTROLLERS.resolve(ctrl.type, ctrl.plugin_path)
+    except PluginError as exc:
+        raise origin.error("controller.type", str(exc)) from None
+    key = "controller.params" if ctrl.params else "controller.type"
+    try:
+        built = factory(cfg, reference, **ctrl.params)
+    except TypeError as exc:  # e.g. a keyword its signature hides behind **kwargs: the callable's own message
+        raise origin.error(key, f"{ctrl.type}(config, reference, **params): {_one_line(exc)}") from None
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:  # the user's constructor rejected this config (a value of its params, most often)
+        raise origin.error(key, f"{ctrl.type}(config, reference, **params) raised {_one_line(exc)}") from None
+    problem = _contract_problem(built, ctrl.type, ctrl.dt)
+    if problem is not None:
+        raise origin.error(*problem)
+    return typing.cast(Controller, built)
+
+
+def _one_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {lines[0]}" if lines else type(exc).__name__
 
 
 def check_controller(built: Any, name: str, dt: float) -> Controller:
@@ -83,12 +150,20 @@ def check_controller(built: Any, name: str, dt: float) -> Controller:
     Raises:
         PluginError: naming what is missing.
     """
+    problem = _contract_problem(built, name, dt)
+    if problem is not None:
+        raise PluginError(problem[1])
+    return typing.cast(Controller, built)
+
+
+def _contract_problem(built: Any, name: str, dt: float) -> tuple[str, str] | None:
+    """The key to blame and the problem, if ``built`` breaks the controller contract."""
     compute = getattr(built, "compute", None)
     if not callable(compute):
-        raise PluginError(f"{name} returned a {type(built).__name__} without a compute(t, state) method")
+        return "controller.type", f"{name} returned a {type(built).__name__} without a compute(t, state) method"
     own = getattr(built, "dt", None)
     if isinstance(own, bool) or not isinstance(own, numbers.Real):
-        raise PluginError(f"{name} returned a {type(built).__name__} without a numeric dt [s]")
+        return "controller.type", f"{name} returned a {type(built).__name__} without a numeric dt [s]"
     if abs(float(own) - dt) > 1e-9 * max(1.0, dt):
-        raise PluginError(f"{name} returned a controller with dt {own} s, not controller.dt ({dt} s)")
-    return built
+        return "controller.dt", f"{name} returned a controller with dt {own} s, not controller.dt ({dt} s)"
+    return None

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nlmpc_mj.config.schema import ControllerConfig
+from nlmpc_mj.config.schema import AstolfiConfig, FeedbackLawOptions, SamsonConfig
 from nlmpc_mj.references import Setpoint
 
 
@@ -18,7 +18,7 @@ def setpoint_error(state: np.ndarray, pose: np.ndarray) -> np.ndarray:
 class _FeedbackLaw:
     """A continuous-time law sampled every ``dt`` [s]; optionally saturated to the input bounds."""
 
-    def __init__(self, cfg: ControllerConfig, reference: Setpoint) -> None:
+    def __init__(self, cfg: FeedbackLawOptions, reference: Setpoint) -> None:
         self.cfg = cfg
         self.dt = float(cfg.dt)
         self.pose = np.asarray(reference.pose, dtype=float)
@@ -36,19 +36,24 @@ class _FeedbackLaw:
 
 
 class Samson(_FeedbackLaw):
-    """Samson's time-varying feedback with f(y, t) = y sin t.
+    """Samson's time-varying feedback with f(y, t) = y sin t, gains ``k1``, ``k2`` (:class:`SamsonConfig`).
 
     With x = x1 cos th + x2 sin th, y = -x1 sin th + x2 cos th, z = th + y sin t:
     w = -k2 z - y cos t, u = -k1 x + sin(t) z w. V = (x^2 + y^2 + z^2)/2 gives V' = -k1 x^2 - k2 z^2.
     """
+
+    cfg: SamsonConfig
+
+    def __init__(self, cfg: SamsonConfig, reference: Setpoint) -> None:
+        super().__init__(cfg, reference)
 
     def law(self, t: float, e: np.ndarray) -> np.ndarray:
         x1, x2, th = e
         x = x1 * np.cos(th) + x2 * np.sin(th)
         y = -x1 * np.sin(th) + x2 * np.cos(th)
         z = th + y * np.sin(t)
-        w = -self.cfg.samson_k2 * z - y * np.cos(t)
-        u = -self.cfg.samson_k1 * x + np.sin(t) * z * w
+        w = -self.cfg.k2 * z - y * np.cos(t)
+        u = -self.cfg.k1 * x + np.sin(t) * z * w
         return np.array([u, w])
 
 
@@ -59,10 +64,15 @@ class Astolfi(_FeedbackLaw):
     x1 = 0 and cos th = 0; there the divisors are kept a tiny distance from zero, keeping their sign.
     """
 
+    cfg: AstolfiConfig
+
+    def __init__(self, cfg: AstolfiConfig, reference: Setpoint) -> None:
+        super().__init__(cfg, reference)
+
     def law(self, t: float, e: np.ndarray) -> np.ndarray:
         x1, x2, th = e
-        u = -self.cfg.astolfi_k * x1 / _away_from_zero(np.cos(th))
-        w = self.cfg.astolfi_p2 * x2 / _away_from_zero(x1) + self.cfg.astolfi_p3 * th
+        u = -self.cfg.k * x1 / _away_from_zero(np.cos(th))
+        w = self.cfg.p2 * x2 / _away_from_zero(x1) + self.cfg.p3 * th
         return np.array([u, w])
 
 

@@ -15,7 +15,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from nlmpc_mj.config.schema import ControllerConfig
+from nlmpc_mj.config.schema import LinearisedConfig
 from nlmpc_mj.controllers.base import SolveRecord
 from nlmpc_mj.controllers.dynamics import exact_step
 from nlmpc_mj.controllers.nlp import NU, NX, sqrt_psd
@@ -75,7 +75,7 @@ class LinearisedMpc:
         initial_input: u(k) before the first sample.
     """
 
-    def __init__(self, cfg: ControllerConfig, reference: Reference, initial_input: np.ndarray) -> None:
+    def __init__(self, cfg: LinearisedConfig, reference: Reference, initial_input: np.ndarray) -> None:
         if cfg.model != "kinematic":  # the loader rejects it; a guard for API users
             raise ValueError(f"the linearised MPC has the kinematic model only, not controller.model = {cfg.model!r}")
         self.cfg = cfg

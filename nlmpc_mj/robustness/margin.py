@@ -21,8 +21,10 @@ from concurrent.futures import Executor
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from nlmpc_mj.config.schema import ExperimentConfig
+from nlmpc_mj.errors import ConfigError
 from nlmpc_mj.robustness.runner import EXIT_INCOMPLETE, RESULT_STATUSES, Crash, Failure, Task, run_tasks, run_trial
-from nlmpc_mj.robustness.spec import MarginSpec, Sweep, Trial, linked, margin_replicates, toml_literal
+from nlmpc_mj.robustness.spec import MarginSpec, Sweep, linked, margin_replicates, trial_config
 from nlmpc_mj.robustness.stats import wilson_interval
 
 
@@ -159,11 +161,7 @@ class Search:
 def run_margins(sweep: Sweep, pool: Executor | Any) -> list[Margin]:
     """Every (controller, margin key, direction) search, their replicates in parallel on ``pool``."""
     searches: list[Search] = []
-    commons: dict[str, list[str]] = {}
     for controller in sweep.controllers:
-        # the [set] and controller overrides; each trial sets the key, the perturbation and the seed
-        trial = Trial(0, controller, "", {}, sweep.seed)
-        commons[controller] = [o for o in trial.overrides(sweep) if not o.startswith("seed=")]
         for key, spec in sweep.margin.items():
             for direction, end in (("-", spec.low), ("+", spec.high)):
                 if end != spec.nominal:
@@ -180,7 +178,7 @@ def run_margins(sweep: Sweep, pool: Executor | Any) -> list[Margin]:
         if value is None:
             return
         rows[s] = {}
-        settings = [f"{k}={toml_literal(float(value))}" for k in linked(search.key)]
+        settings = dict.fromkeys(linked(search.key), float(value))
         for r, (seed, perturbation) in enumerate(replicates):
             counter += 1
             trial = {
@@ -191,9 +189,9 @@ def run_margins(sweep: Sweep, pool: Executor | Any) -> list[Margin]:
                 "seed": seed,
                 "params": {},
             }
-            extra = [f"{k}={toml_literal(v)}" for k, v in perturbation.items()]
-            overrides = [*commons[search.controller], *settings, *extra, f"seed={seed}"]
-            args = (str(sweep.base), overrides, trial, sweep.criterion.final_position_error, None)
+            # the typed config, made here once: [set], the controller's table, the value, perturbation and seed
+            config = _config(sweep, search.controller, {**settings, **perturbation, "seed": seed})
+            args = (str(sweep.base), config, trial, sweep.criterion.final_position_error, None)
             tasks.append(((s, value, r), run_trial, args))
 
     for s in range(len(searches)):
@@ -210,6 +208,14 @@ def run_margins(sweep: Sweep, pool: Executor | Any) -> list[Margin]:
             searches[s].record(_evaluation(value, [batch[i] for i in sorted(batch)]))
             submit(s)
     return [s.result for s in searches if s.result is not None]
+
+
+def _config(sweep: Sweep, controller: str, values: dict[str, Any]) -> ExperimentConfig | ConfigError:
+    """The evaluation's typed config, or the ConfigError of a value that makes it invalid (a failing replicate)."""
+    try:
+        return trial_config(sweep, controller, values)
+    except ConfigError as exc:
+        return exc
 
 
 def _evaluation(value: float, batch: list[dict[str, Any]]) -> Evaluation:

@@ -39,7 +39,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, ParamSpec, TypeVar
 
-from nlmpc_mj.errors import OutputError
+from nlmpc_mj.config.schema import ExperimentConfig
+from nlmpc_mj.errors import ConfigError, OutputError
 from nlmpc_mj.robustness.spec import Sweep, Trial, linked
 
 METRIC_COLUMNS = [
@@ -91,18 +92,20 @@ def columns(sweep: Sweep) -> list[str]:
     return ["index", "controller", "level", "replicate", "seed", *keys, *perturbed, *METRIC_COLUMNS]
 
 
-def run_trial(base: str, overrides: list[str], trial: dict[str, Any], bound: float, rrd: str | None) -> dict[str, Any]:
+def run_trial(
+    base: str, config: ExperimentConfig | ConfigError, trial: dict[str, Any], bound: float, rrd: str | None
+) -> dict[str, Any]:
     """Run one trial in this process and return its results.csv row (never raises for a trial's sake).
 
     Args:
         base: The base experiment's path.
-        overrides: ``KEY=VALUE`` overrides of the trial (controller, mismatch, seed).
+        config: The trial's typed config, made in the parent (:func:`~nlmpc_mj.robustness.spec.trial_config`;
+            it pickles), or the ConfigError that making it raised (the row's error).
         trial: The trial's identity (index, controller, level, params, seed; replicate and perturbation
             if it has them).
         bound: The pass criterion's final position error in [m].
         rrd: Path of a recording to write, or None.
     """
-    from nlmpc_mj.config.load import load_config
     from nlmpc_mj.loop import run_experiment
     from nlmpc_mj.robustness.spec import PassCriterion
 
@@ -111,7 +114,9 @@ def run_trial(base: str, overrides: list[str], trial: dict[str, Any], bound: flo
     row.update(trial["params"])
     row.update(trial.get("perturbation", {}))
     try:
-        cfg = load_config(base, overrides)
+        if isinstance(config, ConfigError):
+            raise config
+        cfg = config
         logger = None
         if rrd is not None:
             from nlmpc_mj.loggers.rerun_logger import RerunLogger, Sink
@@ -479,7 +484,7 @@ def run_sweep(
             run_trial,
             (
                 str(sweep.base),
-                trial.overrides(sweep),
+                prepared(trial, sweep),
                 asdict(trial),
                 sweep.criterion.final_position_error,
                 None if rrd_mode == "none" else str(rrd_path(trial)),
@@ -515,6 +520,15 @@ def run_sweep(
         with contextlib.suppress(OSError):
             compact_results(results)
     return rows
+
+
+def prepared(trial: Trial, sweep: Sweep) -> ExperimentConfig | ConfigError:
+    """The trial's typed config, made here in the parent and sent to the worker as it is; or the ConfigError of
+    a value that makes it invalid (the trial's error row, not the sweep's end)."""
+    try:
+        return trial.config(sweep)
+    except ConfigError as exc:
+        return exc
 
 
 def _lost_row(trial: Trial, outcome: Any) -> dict[str, Any]:

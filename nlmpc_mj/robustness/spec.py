@@ -1,7 +1,8 @@
 """Sweep files: a base experiment, the controllers to compare, the mismatch space, the pass criterion.
 
-A sweep is expanded into trials, each a plain-data set of ``--set`` overrides with its own seed, so
-that trials can cross process (or machine) boundaries and give the same results in any order.
+A sweep is expanded into trials, each the typed config of its values (:func:`trial_config`, made in the parent
+with :func:`~nlmpc_mj.config.variants.with_values`, checked as a file would be) with its own seed, so that
+trials can cross process (or machine) boundaries, pickled, and give the same results in any order.
 
 Example::
 
@@ -42,8 +43,12 @@ from typing import Any
 
 import numpy as np
 
+from nlmpc_mj.config.convert import values as converted
 from nlmpc_mj.config.experiments import resolve_experiment
-from nlmpc_mj.config.load import apply_override, config_from_dict, load_config, read_toml
+from nlmpc_mj.config.load import load_config, read_toml
+from nlmpc_mj.config.options import doc
+from nlmpc_mj.config.schema import ExperimentConfig
+from nlmpc_mj.config.variants import with_values
 from nlmpc_mj.errors import ConfigError
 from nlmpc_mj.registry import is_plugin
 from nlmpc_mj.robot import is_path
@@ -70,6 +75,15 @@ DEFAULT_INITIAL_INPUT_STD = (0.0, 0.0)
 """Replicates' default perturbation std of u(k) before the first sample [m/s, rad/s]: none."""
 DEFAULT_PASS_RATE = 0.9
 """Fraction of a margin evaluation's replicates that must pass for the value to pass."""
+_OWN = ("name", "description", "base", "seed", "replicates")
+"""The top-level keys of a sweep file that are values, not tables."""
+
+
+@dataclass(frozen=True)
+class MonteCarloSettings:
+    """The [montecarlo] table's own value (its keys are drawn: [montecarlo.keys])."""
+
+    trials: int = field(default=0, metadata=doc("Draws.", minimum=0))
 
 
 @dataclass(frozen=True)
@@ -95,8 +109,12 @@ class ReplicateSpec:
         initial_input_std: Std of a Gaussian added to the base's initial [u, w], [m/s, rad/s].
     """
 
-    initial_state_std: tuple[float, float, float] = DEFAULT_INITIAL_STATE_STD
-    initial_input_std: tuple[float, float] = DEFAULT_INITIAL_INPUT_STD
+    initial_state_std: tuple[float, float, float] = field(
+        default=DEFAULT_INITIAL_STATE_STD, metadata=doc("[m, m, rad]", minimum=0.0)
+    )
+    initial_input_std: tuple[float, float] = field(
+        default=DEFAULT_INITIAL_INPUT_STD, metadata=doc("[m/s, rad/s]", minimum=0.0)
+    )
 
 
 @dataclass(frozen=True)
@@ -113,7 +131,7 @@ class MarginSpec:
 class PassCriterion:
     """A trial passes if it completed (no tipping, no physics failure) within the error bound."""
 
-    final_position_error: float = 0.05
+    final_position_error: float = field(default=0.05, metadata=doc("Bound in [m].", positive=True))
 
     def passed(self, metrics: Mapping[str, Any]) -> bool:
         error = metrics.get("final_position_error")
@@ -124,6 +142,27 @@ class PassCriterion:
             and math.isfinite(error)
             and error <= self.final_position_error
         )
+
+
+@dataclass(frozen=True)
+class SweepKeys:
+    """A sweep file's own values at its top level (its tables are read apart)."""
+
+    name: str = field(default="", metadata=doc("The sweep's name (default: the file's stem)."))
+    description: str = field(default="", metadata=doc("One line on what it measures."))
+    base: str = field(default="", metadata=doc("The base experiment: a name from 'nlmpc-mj list' or a path."))
+    seed: int = field(default=0, metadata=doc("Seed of every trial's seed and draw.", minimum=0))
+    replicates: int = field(default=1, metadata=doc("Runs of every point, draw and margin value.", minimum=1))
+
+
+@dataclass(frozen=True)
+class MarginSettings:
+    """The [margin] table's own value."""
+
+    pass_rate: float = field(
+        default=DEFAULT_PASS_RATE,
+        metadata=doc("Fraction of a value's replicates that must pass, in (0, 1].", positive=True, bound=1.0),
+    )
 
 
 @dataclass(frozen=True)
@@ -149,6 +188,8 @@ class Sweep:
     initial_input: tuple[float, float] = (0.0, 0.0)
     """The base's initial input (after [set]), which replicates perturb."""
     margin_pass_rate: float = DEFAULT_PASS_RATE
+    config: ExperimentConfig | None = None
+    """The base config with [set] applied, which every trial's config varies (:func:`trial_config`)."""
 
 
 @dataclass(frozen=True)
@@ -173,15 +214,28 @@ class Trial:
     replicate: int = 0
     perturbation: dict[str, Any] = field(default_factory=dict)
 
-    def overrides(self, sweep: Sweep) -> list[str]:
-        values = {
-            **sweep.common,
-            **sweep.controllers[self.controller],
-            **self.params,
-            **self.perturbation,
-            "seed": self.seed,
-        }
-        return [f"{k}={toml_literal(v)}" for k, v in values.items()]
+    def values(self) -> dict[str, Any]:
+        """The trial's own values (swept keys, perturbation, seed), dotted keys as in a sweep file."""
+        return {**self.params, **self.perturbation, "seed": self.seed}
+
+    def config(self, sweep: Sweep) -> ExperimentConfig:
+        """The trial's typed config (see :func:`trial_config`).
+
+        Raises:
+            ConfigError: a value that makes the config invalid (against the sweep file).
+        """
+        return trial_config(sweep, self.controller, self.values())
+
+
+def trial_config(sweep: Sweep, controller: str, values: Mapping[str, Any]) -> ExperimentConfig:
+    """The config of one run of ``controller``: the base with [set], the controller's table and ``values``
+    (the swept keys, perturbation and seed), made with :func:`with_values`, no string round trip.
+
+    Raises:
+        ConfigError: a value that makes the config invalid, against the sweep file.
+    """
+    assert sweep.config is not None, "a Sweep from load_sweep has its config"
+    return with_values(sweep.config, {**sweep.controllers[controller], **values}, source=str(sweep.source))
 
 
 def load_sweep(path: str | Path) -> Sweep:
@@ -197,13 +251,9 @@ def load_sweep(path: str | Path) -> Sweep:
     base = resolve_experiment(raw["base"])
     if not base.exists() and (path.parent / raw["base"]).exists():
         base = path.parent / raw["base"]
-    load_config(base)  # the base must itself be valid
-    seed = raw.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError(source, "seed", f"expected an integer >= 0, got {seed!r}")
-    replicates = raw.get("replicates", 1)
-    if isinstance(replicates, bool) or not isinstance(replicates, int) or replicates < 1:
-        raise ConfigError(source, "replicates", f"expected an integer >= 1, got {replicates!r}")
+    base_config = load_config(base)  # the base must itself be valid
+    own = SweepKeys(**converted(SweepKeys, {k: v for k, v in raw.items() if k in _OWN}, "", source))
+    seed, replicates = own.seed, own.replicates
     replicate = _replicate(raw, replicates, source)
     common = _table(raw.get("set", {}), "set", source)
     controllers = {
@@ -220,10 +270,11 @@ def load_sweep(path: str | Path) -> Sweep:
         raise ConfigError(source, "grid", "a sweep needs a non-empty [grid], [montecarlo] or [margin]")
     criterion = _criterion(_table(raw.get("pass", {}), "pass", source), source)
     margin_raw = dict(_table(raw.get("margin", {}), "margin", source))
-    pass_rate = _pass_rate(margin_raw.pop("pass_rate", DEFAULT_PASS_RATE), source)
+    settings = {"pass_rate": margin_raw.pop("pass_rate")} if "pass_rate" in margin_raw else {}
+    pass_rate = MarginSettings(**converted(MarginSettings, settings, "margin", source)).pass_rate
     margin = _margin(margin_raw, source)
     sweep = Sweep(
-        name=str(raw.get("name", path.stem)),
+        name=own.name or path.stem,
         source=path,
         base=base,
         seed=seed,
@@ -238,6 +289,8 @@ def load_sweep(path: str | Path) -> Sweep:
         replicate=replicate,
         margin_pass_rate=pass_rate,
     )
+    common, tables = _spread(sweep, base_config)
+    sweep = replace(sweep, config=_common_config(replace(sweep, common=common), base_config), controllers=tables)
     _check_keys(sweep)
     sweep = _with_initial_condition(sweep)
     _check_overlaps(sweep)
@@ -358,37 +411,42 @@ def _replicate(raw: dict[str, Any], replicates: int, source: str) -> ReplicateSp
     if "replicate" not in raw and replicates == 1:
         return None
     table = _table(raw.get("replicate", {}), "replicate", source)
-    fields = {"initial_state_std": 3, "initial_input_std": 2}
-    unknown = sorted(set(table) - set(fields))
-    if unknown:
-        raise ConfigError(source, f"replicate.{unknown[0]}", f"unknown key; valid keys: {', '.join(fields)}")
-    values: dict[str, Any] = {}  # tuples of the length each field wants, checked below
-    for name, n in fields.items():
-        if name not in table:
-            continue
-        value = table[name]
-        if (
-            not isinstance(value, list)
-            or len(value) != n
-            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
-            or not all(math.isfinite(v) and v >= 0 for v in value)
-        ):
-            raise ConfigError(source, f"replicate.{name}", f"expected a list of {n} finite numbers >= 0, got {value!r}")
-        values[name] = tuple(float(v) for v in value)
-    return ReplicateSpec(**values)
+    return ReplicateSpec(**converted(ReplicateSpec, table, "replicate", source))
 
 
-def _pass_rate(value: Any, source: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value <= 1:
-        raise ConfigError(source, "margin.pass_rate", f"expected a number in (0, 1], got {value!r}")
-    return float(value)
+def _spread(sweep: Sweep, base: ExperimentConfig) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    """[set]'s values for the base config, and the controllers' tables with [set]'s controller keys that the
+    base's controller has not (a plug-in's controller.plugin_path) given to the controllers that have them."""
+    from nlmpc_mj.config.convert import fields
+    from nlmpc_mj.config.resolve import controller_class
+
+    def has(kind: Any, key: str) -> bool:
+        try:
+            return key.split(".", 1)[1] in fields(controller_class(kind, str(sweep.source)))[0]
+        except ConfigError:  # the table's own check reports a bad type
+            return False
+
+    own = {k: v for k, v in sweep.common.items() if not k.startswith("controller.") or has(base.controller.type, k)}
+    deferred = {k: v for k, v in sweep.common.items() if k not in own}
+    tables = {}
+    for name, table in sweep.controllers.items():
+        kind = table.get("controller.type", sweep.common.get("controller.type", base.controller.type))
+        tables[name] = {**{k: v for k, v in deferred.items() if has(kind, k)}, **table}
+    return own, tables
+
+
+def _common_config(sweep: Sweep, base: ExperimentConfig) -> ExperimentConfig:
+    """The base config with the [set] table's values (errors against [set])."""
+    try:
+        return with_values(base, sweep.common, source=str(sweep.source))
+    except ConfigError as exc:
+        raise ConfigError(str(sweep.source), "set", f"{exc.key}: {exc.problem}" if exc.key else exc.problem) from None
 
 
 def _with_initial_condition(sweep: Sweep) -> Sweep:
     """Record the base's initial state and input after [set], which replicates perturb."""
-    overrides = [f"{k}={toml_literal(v)}" for k, v in sweep.common.items()]
-    cfg = load_config(sweep.base, overrides)
-    return replace(sweep, initial_state=cfg.initial_state, initial_input=cfg.initial_input)
+    assert sweep.config is not None
+    return replace(sweep, initial_state=sweep.config.initial_state, initial_input=sweep.config.initial_input)
 
 
 def _table(value: Any, key: str, source: str) -> dict[str, Any]:
@@ -408,9 +466,9 @@ def montecarlo_table(raw: dict[str, Any], source: str) -> tuple[int, dict[str, D
     unknown = sorted(set(raw) - {"trials", "keys"})
     if unknown:
         raise ConfigError(source, f"montecarlo.{unknown[0]}", "unknown key; valid keys: keys, trials")
-    n = raw.get("trials", 0)
-    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
-        raise ConfigError(source, "montecarlo.trials", f"expected an integer >= 0, got {n!r}")
+    n = MonteCarloSettings(
+        **converted(MonteCarloSettings, {k: raw[k] for k in raw if k == "trials"}, "montecarlo", source)
+    ).trials
     dists = {}
     for key, spec in _table(raw.get("keys", {}), "montecarlo.keys", source).items():
         where = f"montecarlo.keys.{key}"
@@ -441,13 +499,7 @@ def montecarlo_table(raw: dict[str, Any], source: str) -> tuple[int, dict[str, D
 
 
 def _criterion(raw: dict[str, Any], source: str) -> PassCriterion:
-    unknown = sorted(set(raw) - {"final_position_error"})
-    if unknown:
-        raise ConfigError(source, f"pass.{unknown[0]}", "unknown key; valid keys: final_position_error")
-    bound = raw.get("final_position_error", 0.05)
-    if isinstance(bound, bool) or not isinstance(bound, int | float) or not bound > 0:
-        raise ConfigError(source, "pass.final_position_error", f"expected a number > 0, got {bound!r}")
-    return PassCriterion(float(bound))
+    return PassCriterion(**converted(PassCriterion, raw, "pass", source))
 
 
 def _margin(raw: dict[str, Any], source: str) -> dict[str, MarginSpec]:
@@ -468,10 +520,9 @@ def _margin(raw: dict[str, Any], source: str) -> dict[str, MarginSpec]:
 
 
 def _check_keys(sweep: Sweep) -> None:
-    """Apply every override a trial can receive to the base config, so that bad keys fail now."""
+    """Apply every value a trial can receive to the base config, so that bad keys fail now."""
     source = str(sweep.source)
-    base_raw = read_toml(sweep.base)
-    base_raw.setdefault("name", sweep.base.stem)
+    assert sweep.config is not None
     # A controller is probed at a level every trial of it has (the first grid point, else the margins'
     # nominal values): a controller may need a swept key, e.g. delay compensation its assumed delay.
     level: dict[str, Any] = {}
@@ -484,21 +535,15 @@ def _check_keys(sweep: Sweep) -> None:
         level.update(dict.fromkeys(linked(key), d.a))
     # (where, the level it is probed at, its own overrides): the swept keys alone first, so that a bad level
     # is blamed on its table, not on the first controller probed at it.
-    probes: list[tuple[str, dict[str, Any], dict[str, Any]]] = [("set", {}, sweep.common)]
+    probes: list[tuple[str, dict[str, Any], dict[str, Any]]] = []  # [set] is checked by _common_config
     probes += [(f"grid.{k}", {}, dict.fromkeys(linked(k), v)) for k, values in sweep.grid.items() for v in values]
     probes += [(f"montecarlo.keys.{k}", {}, dict.fromkeys(linked(k), d.a)) for k, d in sweep.montecarlo.items()]
     probes += [(f"margin.{k}", {}, dict.fromkeys(linked(k), m.low)) for k, m in sweep.margin.items()]
     probes += [(f"margin.{k}", {}, dict.fromkeys(linked(k), m.high)) for k, m in sweep.margin.items()]
     probes += [(f"controllers.{n}", level, o) for n, o in sweep.controllers.items()]
-    for where, at, overrides in probes:
-        raw = _deepcopy(base_raw)
-        given = {**overrides, **at}  # the level's values win, as in a trial's overrides
-        items = [f"{key}={toml_literal(value)}" for key, value in {**sweep.common, **given}.items()]
-        own = [f"{key}={toml_literal(value)}" for key, value in given.items()]
+    for where, at, given in probes:
         try:
-            for item in items:
-                apply_override(raw, item)
-            config_from_dict(raw, str(sweep.base), own)  # errors blame the probe's own keys first, as --set's
+            with_values(sweep.config, {**given, **at}, source=source)  # the level's values win, as in a trial
         except ConfigError as exc:
             prefix = next((p for p in ("grid.", "montecarlo.keys.", "margin.") if where.startswith(p)), "")
             swept = where.removeprefix(prefix) if prefix else ""
@@ -536,24 +581,15 @@ def _check_draws(sweep: Sweep) -> None:
     if not sweep.montecarlo:
         return
     source = str(sweep.source)
-    base_raw = read_toml(sweep.base)
-    base_raw.setdefault("name", sweep.base.stem)
     first = next(iter(sweep.controllers))
     for trial in (t for t in trials(sweep) if t.level == "montecarlo" and t.controller == first):
-        raw = _deepcopy(base_raw)
         try:
-            for item in trial.overrides(sweep):
-                apply_override(raw, item)
-            config_from_dict(raw, str(sweep.base))
+            trial.config(sweep)
         except ConfigError as exc:
             key = next((k for k in sweep.montecarlo if exc.key in linked(k)), exc.key)
             raise ConfigError(
                 source, f"montecarlo.keys.{key}", f"trial {trial.index} draws an invalid value: {exc.problem}"
             ) from None
-
-
-def _deepcopy(raw: dict[str, Any]) -> dict[str, Any]:
-    return {k: _deepcopy(v) if isinstance(v, dict) else v for k, v in raw.items()}
 
 
 def toml_literal(value: Any) -> str:

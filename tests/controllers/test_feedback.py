@@ -30,7 +30,7 @@ def test_astolfi_integrated_error_is_the_papers(paper_run):
 
 def test_astolfi_x1_decays_at_rate_k(paper_config):
     """u = -k x1 / cos th makes x1' = u cos th = -k x1: x1(t) = x1(0) exp(-k t)."""
-    r = run_experiment(paper_config("fig04_astolfi", "duration=3.0", "controller.astolfi_k=1.5"))
+    r = run_experiment(paper_config("fig04_astolfi", "duration=3.0", "controller.k=1.5"))
     i = np.searchsorted(r.times, 2.0)
     # A 1 ms zero-order hold decays by (1 - k h) per step, not exp(-k h): 2.3e-3 relative after 2 s.
     assert r.poses[i, 0] == pytest.approx(2.0 * np.exp(-1.5 * r.times[i]), rel=4e-3)

@@ -44,9 +44,9 @@ def test_margins_run_every_replicate_with_its_own_seed_on_the_pool(tmp_path):
     sweep = load_sweep(margin_sweep(tmp_path, replicates=3, pass_rate=0.6, high=0.3, resolution=0.05))
     calls = []
 
-    def fake(base, overrides, trial, bound, rrd):
-        calls.append((trial["controller"], trial["seed"], overrides))
-        value = float(next(o for o in overrides if "measurement_delay=" in o).split("=")[1])
+    def fake(base, config, trial, bound, rrd):
+        calls.append((trial["controller"], trial["seed"], config))
+        value = config.plant.mismatch.measurement_delay
         return {"passed": value < 0.1 * (1 + trial["replicate"]), "final_position_error": 0.0}
 
     import nlmpc_mj.robustness.margin as margin_module
@@ -64,7 +64,8 @@ def test_margins_run_every_replicate_with_its_own_seed_on_the_pool(tmp_path):
         assert m.trials == 3 * m.evaluations
     seeds = {s for _, s, _ in calls}
     assert len(seeds) == 3  # one seed per replicate, the same for every value and controller
-    assert all(any(o.startswith("initial_state=") for o in overrides) for _, _, overrides in calls)
+    assert all(config.initial_state != sweep.initial_state for _, _, config in calls)  # perturbed per replicate
+    assert all(config.seed == seed for _, seed, config in calls)
 
 
 def test_cli_margin_writes_brackets_with_their_replicates(tmp_path):

@@ -43,10 +43,16 @@ def test_noise_changes_the_run_and_the_seed_reproduces_it(sweep, tmp_path):
 
 
 def test_a_broken_trial_is_a_row_with_its_reason():
+    """A trial whose config the parent could not make (a value that makes it invalid) is an error row, not the
+    end of the sweep."""
+    from nlmpc_mj.errors import ConfigError
+
+    bad = ConfigError("sweep.toml", "plant.mismatch.chassis_mass_scale", "must be > 0, got -1.0")
     row = run_trial(
-        "no/such/base.toml", [], {"index": 0, "controller": "x", "level": "l", "seed": 1, "params": {}}, 0.05, None
+        "base.toml", bad, {"index": 0, "controller": "x", "level": "l", "seed": 1, "params": {}}, 0.05, None
     )
-    assert row["status"] == "error" and row["passed"] is False and "file not found" in row["error"]
+    assert row["status"] == "error" and row["passed"] is False
+    assert row["error"] == "ConfigError: sweep.toml: plant.mismatch.chassis_mass_scale: must be > 0, got -1.0"
 
 
 def test_dask_cluster_gives_the_same_results(sweep, dask_cluster, tmp_path):

@@ -46,7 +46,8 @@ def test_trials_cover_controllers_grid_and_draws(tmp_path):
     assert mc[0].params == mc[1].params and mc[0].params != mc[2].params
     assert mc[0].seed == mc[1].seed != mc[2].seed
     assert all(0.0 <= t.params["plant.mismatch.measurement_delay"] <= 0.05 for t in mc)
-    assert ts[0].overrides(sweep)[0] == "duration=2.0"
+    assert ts[0].values() == {**ts[0].params, "seed": ts[0].seed}
+    assert ts[0].config(sweep).duration == 2.0 and ts[0].config(sweep).seed == ts[0].seed  # [set]'s, the trial's
 
 
 def test_trials_are_the_same_every_time_and_seeds_depend_only_on_point_and_replicate(tmp_path):
@@ -73,9 +74,7 @@ def test_replicates_get_their_own_seeds_and_perturbations_shared_across_controll
     assert "initial_input" not in ts[0].perturbation
     dev = states - np.array([-0.5, 0.5, 1.0])
     assert np.all(np.abs(dev) < 5 * np.array([0.01, 0.01, 0.02])) and np.all(np.std(dev, axis=0) > 0)
-    assert f"initial_state={ts[0].perturbation['initial_state']}".replace(" ", "") in [
-        o.replace(" ", "") for o in ts[0].overrides(sweep)
-    ]
+    assert ts[0].config(sweep).initial_state == tuple(ts[0].perturbation["initial_state"])
 
 
 def test_a_replicate_table_sets_the_perturbation_and_one_replicate_has_none(tmp_path):
@@ -125,7 +124,7 @@ def test_linked_keys_set_both(tmp_path):
             "montecarlo.keys.plant.mismatch.measurement_delay.dist",
             "expected one of",
         ),
-        ("trials = 3", "trials = -1", "montecarlo.trials", "integer >= 0"),
+        ("trials = 3", "trials = -1", "montecarlo.trials", "must be >= 0, got -1"),
         (
             'b = { "controller.weight_growth" = 1.0 }',
             'b = { "controller.weight_growth" = -1.0 }',
@@ -152,18 +151,18 @@ def test_linked_keys_set_both(tmp_path):
             "is also swept",
         ),
         ("set = { duration = 2.0 }", "set = { duration = 2.0, seed = 3 }", "set.seed", "derived per trial"),
-        ("seed = 7", "seed = 7\nreplicates = 0", "replicates", "integer >= 1"),
-        ("seed = 7", "seed = 7\nreplicates = 2.5", "replicates", "integer >= 1"),
-        ("seed = 7", "seed = 7\nreplicates = true", "replicates", "integer >= 1"),
+        ("seed = 7", "seed = 7\nreplicates = 0", "replicates", "must be >= 1, got 0"),
+        ("seed = 7", "seed = 7\nreplicates = 2.5", "replicates", "expected an integer, got 2.5"),
+        ("seed = 7", "seed = 7\nreplicates = true", "replicates", "expected an integer, got True"),
         ("[montecarlo]\n", "[replicate]\nbogus = 1\n[montecarlo]\n", "replicate.bogus", "unknown key; valid keys"),
         (
             "[montecarlo]\n",
             "[replicate]\ninitial_state_std = [0.01, -0.01, 0.0]\n[montecarlo]\n",
             "replicate.initial_state_std",
-            "finite numbers >= 0",
+            "must be >= 0.0, got -0.01",
         ),
-        ("[montecarlo]\n", "[margin]\npass_rate = 0.0\n[montecarlo]\n", "margin.pass_rate", "in (0, 1]"),
-        ("[montecarlo]\n", "[margin]\npass_rate = 1.5\n[montecarlo]\n", "margin.pass_rate", "in (0, 1]"),
+        ("[montecarlo]\n", "[margin]\npass_rate = 0.0\n[montecarlo]\n", "margin.pass_rate", "must be > 0, got 0.0"),
+        ("[montecarlo]\n", "[margin]\npass_rate = 1.5\n[montecarlo]\n", "margin.pass_rate", "within +-1.0, got 1.5"),
         (
             'b = { "controller.weight_growth" = 1.0 }',
             'b = { "initial_state" = [0.0, 0.0, 0.0] }\n[replicate]',

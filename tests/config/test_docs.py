@@ -1,13 +1,17 @@
-"""The config reference: docs/config.md is the generator's current output and documents every field."""
+"""docs/config.md: the generator's current output, documenting every field of every options class."""
 
 import dataclasses
+import sys
 import typing
-from pathlib import Path
 
-from nlmpc_mj.config import reference
+import pytest
+from paths import ROOT
+
+from nlmpc_mj.config import docs as reference
+from nlmpc_mj.config.options import OPTION_CLASSES
 from nlmpc_mj.config.schema import ControllerConfig, ExperimentConfig
 
-DOCS = Path(__file__).resolve().parents[1] / "docs" / "config.md"
+DOCS = ROOT / "docs" / "config.md"
 
 
 def _rows(text: str) -> list[str]:
@@ -26,7 +30,13 @@ def _all_fields(cls: type, prefix: str = "") -> list[tuple[str, dataclasses.Fiel
     hints = typing.get_type_hints(cls)
     out = []
     for f in dataclasses.fields(cls):
+        if f.metadata.get("internal"):
+            continue
         key = f"{prefix}{f.name}"
+        if key == "controller":  # one options class per controller: each field of each
+            every = [(k, g, n) for c in OPTION_CLASSES for k, g, n in _all_fields(c, "controller.")]
+            out += [e for e in every if "(see controller.type)" not in e[1].metadata["doc"]]  # a class's own name
+            continue
         args = typing.get_args(hints[f.name]) or (hints[f.name],)
         tables = [a for a in args if dataclasses.is_dataclass(a)]
         out.append((key, f, bool(tables)))
@@ -91,3 +101,43 @@ def test_sweep_file_keys_are_documented_where_the_reference_links():
     section = page.split("## Sweep files", 1)[1].split("\n## ", 1)[0]
     missing = [k for k in sorted(TOP_KEYS) if f"`{k}`" not in section and f"`[{k}]`" not in section]
     assert not missing, f"docs/robustness.md, Sweep files, does not document {missing}"
+
+
+def test_the_derived_input_bounds_are_documented():
+    """docs/plugins.md's example reads config.controller.input_lower and input_upper: they are on the page."""
+    text = reference.render()
+    assert "(u_bounds[0], w_bounds[0])" in _row(text, "controller.input_lower")
+    assert "(u_bounds[1], w_bounds[1])" in _row(text, "controller.input_upper")
+
+
+def test_samsons_gains_are_samsons_and_a_linearised_qp_solver_defaults_to_qrqp():
+    text = reference.render()
+    samson = text.split('## `[controller] with type = "samson"`', 1)[1].split("\n## ", 1)[0]
+    assert "`controller.k1` | float | `1.0` | > 0" in samson and "`controller.k2`" in samson
+    linearised = text.split('## `[controller] with type = "linearised"`', 1)[1].split("\n## ", 1)[0]
+    assert '`controller.qp_solver` | "daqp" \\| "qrqp" | `"qrqp"`' in linearised
+
+
+@pytest.fixture
+def typed_plugin(tmp_path, monkeypatch):
+    """A plug-in module with a Params dataclass (with units and a constraint) and one read from its signature."""
+    (tmp_path / "typed.py").write_text(
+        "from dataclasses import dataclass, field\nfrom nlmpc_mj.config.options import doc\n\n"
+        "class Declared:\n    @dataclass(frozen=True)\n    class Params:\n"
+        "        gain: float = field(default=2.0, metadata=doc('Gain in [1/s].', positive=True))\n"
+        "        steps: int = 3\n\n    def __init__(self, config, reference, **params):\n        pass\n\n"
+        "def from_signature(config, reference, k_rho: float = 1.0, name='a', *, flag=False, **rest):\n    pass\n"
+    )
+    monkeypatch.chdir(tmp_path)
+    yield
+    sys.modules.pop("typed", None)
+
+
+def test_a_plugins_params_are_rendered_from_its_params_or_its_signature(typed_plugin):
+    text = reference.render(["typed:Declared", "typed:from_signature"])
+    assert "| `controller.params.gain` | float | `2.0` | > 0 | Gain in [1/s]. |" in text
+    assert "| `controller.params.steps` | integer | `3` |  |  |" in text
+    assert "| `controller.params.k_rho` | float | `1.0` |  |  |" in text
+    assert "| `controller.params.flag` | boolean | `false` |  |  |" in text
+    assert "Other keys are passed on unchecked (**kwargs)." in text
+    assert text.startswith(reference.render())  # the plug-ins come after the committed page's sections
