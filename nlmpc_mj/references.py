@@ -150,10 +150,18 @@ def _figure_eight(cfg: FigureEightReference, t_end: float) -> Reference:
     return figure_eight(cfg)
 
 
-REFERENCES.register("setpoint", _setpoint, "a constant pose", shipped=True)
-REFERENCES.register("circle", _circle, "the paper's circle (8)", shipped=True)
-REFERENCES.register("figure_eight", _figure_eight, "a lemniscate of Gerono", shipped=True)
-REFERENCES.register("velocity", from_velocity, "u_r(t), w_r(t) integrated from a start pose", shipped=True)
+REFERENCES.register("setpoint", _setpoint, "a constant pose", shipped=True, config_class=SetpointReference)
+REFERENCES.register("circle", _circle, "the paper's circle (8)", shipped=True, config_class=CircleReference)
+REFERENCES.register(
+    "figure_eight", _figure_eight, "a lemniscate of Gerono", shipped=True, config_class=FigureEightReference
+)
+REFERENCES.register(
+    "velocity",
+    from_velocity,
+    "u_r(t), w_r(t) integrated from a start pose",
+    shipped=True,
+    config_class=VelocityReference,
+)
 
 
 def make_reference(cfg: ReferenceConfig, t_end: float) -> Reference:

@@ -204,7 +204,7 @@ def test_unknown_top_level_key_lists_the_tables_too():
     ],
 )
 def test_the_measured_bad_inputs_keep_their_messages(overrides, key, problem):
-    """The cases of docs/config_validation.md not covered above."""
+    """Bad inputs as a user gives them, each with the converter's message (docs/config_validation.md, Conversion)."""
     with pytest.raises(ConfigError) as info:
         load_config("bad.toml", overrides, text=MINIMAL)
     assert (info.value.source, info.value.key) == ("--set", key)

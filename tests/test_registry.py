@@ -15,6 +15,60 @@ def test_the_shipped_names_are_the_schemas():
     assert PLANTS.shipped() == ["kinematic", "mujoco"]
 
 
+def test_each_shipped_entry_names_its_options_class():
+    """A registry entry is a factory and its config class: [controller] (or [plant], [reference]) is read into it."""
+    from nlmpc_mj.config.schema import (
+        AstolfiConfig,
+        ControllerConfig,
+        LinearisedConfig,
+        PlantConfig,
+        SamsonConfig,
+    )
+
+    classes = {name: CONTROLLERS.entry(name).config_class for name in CONTROLLERS.shipped()}
+    assert classes == {
+        "nlmpc": ControllerConfig,
+        "linearised": LinearisedConfig,
+        "samson": SamsonConfig,
+        "astolfi": AstolfiConfig,
+    }
+    assert {n: REFERENCES.entry(n).config_class for n in REFERENCES.shipped()} == REFERENCE_TYPES
+    assert {PLANTS.entry(n).config_class for n in PLANTS.shipped()} == {PlantConfig}
+    assert type(load_config("paper/fig04_astolfi").controller) is AstolfiConfig
+
+
+def test_a_name_registered_with_its_own_options_class_is_read_into_it(tmp_path):
+    """A controller registered at run time with config_class: its keys are [controller]'s, checked by the
+    converter, and the factory gets them typed (no params)."""
+    from dataclasses import dataclass, field
+
+    from nlmpc_mj.config.options import ControllerOptions, doc
+    from nlmpc_mj.errors import ConfigError
+    from nlmpc_mj.loop import build_controller
+
+    @dataclass(frozen=True)
+    class StillOptions(ControllerOptions):
+        gain: float = field(default=1.0, metadata=doc("A gain.", positive=True))
+
+    class Still:
+        def __init__(self, cfg, reference):
+            self.dt, self.gain = cfg.controller.dt, cfg.controller.gain
+
+        def compute(self, t, state):
+            return [0.0, 0.0], None
+
+    CONTROLLERS.register("still_for_test", Still, "stands still", config_class=StillOptions)
+    try:
+        text = '[controller]\ntype = "still_for_test"\ngain = 3.0\n'
+        cfg = load_config("s.toml", text=text)
+        assert type(cfg.controller) is StillOptions and cfg.controller.dt == 0.2  # not a feedback law: 0.2 s
+        assert build_controller(cfg)[1].gain == 3.0
+        with pytest.raises(ConfigError, match=r"--set controller\.gain=-1\.0: must be > 0, got -1\.0"):
+            load_config("s.toml", ["controller.gain=-1.0"], text=text)
+    finally:
+        CONTROLLERS._entries.pop("still_for_test")
+
+
 def test_an_unknown_name_lists_the_valid_ones():
     with pytest.raises(
         PluginError, match=r"unknown type 'mpc'; valid: nlmpc, linearised, samson, astolfi, or module:attr"
@@ -48,6 +102,7 @@ def test_an_installed_packages_entry_point_is_a_name(tmp_path, monkeypatch):
     assert not registry.entry("twice").shipped
     with pytest.raises(PluginError, match=r"entry point bad = 'mine_mod:nothing' does not load: AttributeError"):
         registry.resolve("bad")(1)
+    assert registry.target("twice").__name__ == "twice"  # the loaded object, whose signature says what it takes
 
 
 def test_load_attr_follows_dotted_attributes_and_keeps_the_path_once(tmp_path):

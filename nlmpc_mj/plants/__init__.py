@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from nlmpc_mj.config.schema import ExperimentConfig
+from nlmpc_mj.config.schema import ExperimentConfig, PlantConfig
 from nlmpc_mj.plants.base import Plant
 from nlmpc_mj.registry import Registry
 
@@ -32,8 +32,12 @@ def _mujoco(cfg: ExperimentConfig) -> Plant:
     return MujocoPlant(cfg)
 
 
-PLANTS.register("kinematic", _kinematic, "the exact unicycle with a zero-order hold", shipped=True)
-PLANTS.register("mujoco", _mujoco, "the MJCF robot in MuJoCo", shipped=True)
+# Both plants take [plant]'s keys (PlantConfig); the mismatch keys only the MuJoCo plant applies say so
+# (metadata mujoco, checked by the loader).
+PLANTS.register(
+    "kinematic", _kinematic, "the exact unicycle with a zero-order hold", shipped=True, config_class=PlantConfig
+)
+PLANTS.register("mujoco", _mujoco, "the MJCF robot in MuJoCo", shipped=True, config_class=PlantConfig)
 
 
 def make_plant(cfg: ExperimentConfig) -> Plant:
