@@ -312,3 +312,59 @@ def executor_inline():
     from nlmpc_mj.robustness.runner import executor
 
     return executor(1)
+
+
+TYPED = """
+from dataclasses import dataclass, field
+
+from gotogoal import GoToGoal
+from nlmpc_mj.config.options import doc
+
+
+class Typed(GoToGoal):
+    @dataclass(frozen=True)
+    class Params:
+        k_rho: float = field(default=1.0, metadata=doc("Gain on the distance, in [1/s].", positive=True))
+        k_alpha: float = 3.0
+        k_beta: float = -1.5
+
+    def __init__(self, config, reference, **params):
+        self.received = params
+        super().__init__(config, reference, **params)
+"""
+
+
+@pytest.mark.parametrize(
+    ("override", "key", "problem"),
+    [
+        ("controller.params.k_rho=-1.0", "controller.params.k_rho", "must be > 0, got -1.0"),
+        ("controller.params.k_rho=true", "controller.params.k_rho", "expected a number, got True"),
+        ("controller.params.k_gamma=1.0", "controller.params.k_gamma", "takes no keyword 'k_gamma'"),
+    ],
+)
+def test_a_plugins_params_dataclass_is_checked_by_the_converter(tmp_path, override, key, problem):
+    """A Params dataclass with a constraint in its metadata: the loader's one-line error, at the key, against the
+    --set that gave it, before anything is built (the CLI writes nothing)."""
+    path = write_plugin(tmp_path)
+    (tmp_path / "typed.py").write_text(TYPED)
+    with pytest.raises(ConfigError) as info:
+        load_config(path, ["controller.type=typed:Typed", override])
+    assert (info.value.key, info.value.override) == (key, override)
+    assert problem in info.value.problem
+    done = cli(
+        "run", path, "--set", "controller.type=typed:Typed", "--set", override, "--out", tmp_path / "o", cwd=tmp_path
+    )
+    assert done.returncode == 2 and done.stderr.count("\n") == 1 and problem in done.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_plugin_receives_its_checked_params_as_plain_keywords(tmp_path):
+    """An integer given for a float parameter arrives as a float; the plug-in is called with keywords, not an
+    instance of its Params (a config pickles to workers that cannot import the plug-in's module yet)."""
+    path = write_plugin(tmp_path)
+    (tmp_path / "typed.py").write_text(TYPED)
+    cfg = load_config(path, ["controller.type=typed:Typed", "controller.params.k_rho=2"])
+    assert dict(cfg.controller.params) == {"k_rho": 2.0, "k_alpha": 3.0, "k_beta": -1.5}
+    built = build_controller(cfg)[1]
+    assert built.received == {"k_rho": 2.0, "k_alpha": 3.0, "k_beta": -1.5}
+    assert type(built.received["k_rho"]) is float

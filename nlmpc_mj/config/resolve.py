@@ -135,9 +135,10 @@ def _check_dropped(key: str, value: Any, name: str, droppable: bool, origin: Ori
     if droppable and not (meta.metadata.get("binds") and value != meta.default):
         return
     names = _owners(key)
+    given = f"{value!r} " if isinstance(value, str) else ""  # a word or an option says which one
     raise origin.blame(
         {
-            f"controller.{key}": f"needs controller.type = {names}, not {name!r}",
+            f"controller.{key}": f"{given}needs controller.type = {names}, not {name!r}",
             "controller.type": f"{name} cannot impose controller.{key} (a key of {names}); use one of them, "
             f"or remove {key}",
         }

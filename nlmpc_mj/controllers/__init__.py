@@ -117,16 +117,17 @@ def make_controller(cfg: ExperimentConfig, reference: Reference) -> Controller:
             against the file or the ``--set`` that gave the key.
     """
     ctrl = cfg.controller
-    if not isinstance(ctrl, PluginConfig):
+    if not isinstance(ctrl, PluginConfig) and CONTROLLERS.entry(ctrl.type).shipped:
         return CONTROLLERS.resolve(ctrl.type)(cfg, reference)
     origin = Origin(cfg.provenance)
     try:
-        factory = CONTROLLERS.resolve(ctrl.type, ctrl.plugin_path)
+        factory = CONTROLLERS.resolve(ctrl.type, ctrl.plugin_path if isinstance(ctrl, PluginConfig) else ())
     except PluginError as exc:
         raise origin.error("controller.type", str(exc)) from None
-    key = "controller.params" if ctrl.params else "controller.type"
+    params = ctrl.params if isinstance(ctrl, PluginConfig) else {}
+    key = "controller.params" if params else "controller.type"
     try:
-        built = factory(cfg, reference, **ctrl.params)
+        built = factory(cfg, reference, **params)
     except TypeError as exc:  # e.g. a keyword its signature hides behind **kwargs: the callable's own message
         raise origin.error(key, f"{ctrl.type}(config, reference, **params): {_one_line(exc)}") from None
     except KeyboardInterrupt:
