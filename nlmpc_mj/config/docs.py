@@ -181,7 +181,7 @@ def _constraints(meta: typing.Mapping[str, Any]) -> str:
         elif name == "table" and value:
             words.append("the plug-in's keys")
         elif name == "binds" and value:
-            words.append("kept (an error) when a --set or variant switches controller.type to one without it")
+            words.append("if set, an error (not dropped) where a --set or variant switches to a type without it")
         elif value is not False:
             words.append(f"{name} = {_value(value)}")
     return "; ".join(words)

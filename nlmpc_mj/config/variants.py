@@ -14,6 +14,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from nlmpc_mj.config.convert import build, convert, fields, table
+from nlmpc_mj.config.load import config_to_dict
 from nlmpc_mj.config.options import Params, thaw
 from nlmpc_mj.config.origin import Origin, Setter
 from nlmpc_mj.config.overrides import set_dotted
@@ -45,6 +46,9 @@ def with_values(config: ExperimentConfig, values: Mapping[str, Any], source: str
             feedback law), and its defaults follow again (a feedback law's dt is the plant's step).
         source: Named in errors about these values, e.g. ``"sweep.toml: controllers.samson"``.
 
+    A new ``reference.type`` is a new reference of the values given for it (the old one's keys are not
+    carried). A config built in Python (not loaded) keeps all its values, as if its file gave them all.
+
     Returns:
         The new config (``config`` is not changed). Words such as ``du_max = "robot"`` are resolved again
         (a new ``controller.dt`` gives a new rate bound).
@@ -54,6 +58,9 @@ def with_values(config: ExperimentConfig, values: Mapping[str, Any], source: str
             ``source`` for a problem with these values, else against what gave the key before.
     """
     prov = config.provenance
+    if not prov.given:  # built in Python, not loaded: every value it holds was chosen
+        prov = dataclasses.replace(prov, given=frozenset(_dotted(config_to_dict(config))))
+        config = dataclasses.replace(config, provenance=prov)
     layer = max((setter.layer for setter in prov.setters), default=0) + 1
     setters = [Setter(key, source, None, layer) for key in values]
     given = set(prov.given)

@@ -111,3 +111,16 @@ def test_a_plugin_config_crosses_into_a_process_that_cannot_import_the_plugin(tm
     assert done.returncode == 0, done.stderr
     assert done.stdout.splitlines() == ["[('k_alpha', 3.0), ('k_beta', -1.5), ('k_rho', 0.5)] 4 True", "completed"]
     assert pickle.loads(blob.read_bytes()) == cfg
+
+
+def test_a_config_built_in_python_keeps_its_values():
+    """Nothing says which of its values were chosen: all were (none reverts to a default)."""
+    from nlmpc_mj.config.schema import ExperimentConfig, PlantConfig
+
+    cfg = ExperimentConfig(
+        controller=ControllerConfig(dt=0.1, control_horizon=5, prediction_horizon=5, weight_growth=2.0),
+        plant=PlantConfig(timestep=0.001),
+        duration=2.0,
+    )
+    variant = with_values(cfg, {"seed": 2})
+    assert variant.seed == 2 and variant.controller == cfg.controller and variant.duration == 2.0
