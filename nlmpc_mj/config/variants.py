@@ -125,15 +125,12 @@ def _controller(
         for f in dataclasses.fields(old)
         if f"controller.{f.name}" in prov.given and f.name not in old_words
     }
-    if "type" in kept or "type" in new:
-        kept["type"] = new.get("type", old.type)
-    elif old.type != "nlmpc":
-        kept["type"] = old.type
+    kept["type"] = new.get("type", old.type)
     raw = {**new}
     if isinstance(new.get("params"), Mapping) and any(k.startswith("controller.params.") for k in values):
         raw["params"] = {**dict(getattr(old, "params", Params())), **new["params"]}  # members set, not the table
-    converted, words = convert_controller({"type": kept.get("type", old.type), **raw}, source)
-    switched = converted.get("type", old.type) != old.type
+    converted, words = convert_controller({"type": kept["type"], **raw}, source)
+    switched = converted["type"] != old.type
     merged = {**kept, **converted}
     words = {**{k: w for k, w in old_words.items() if k not in converted}, **words}
     droppable = {k for k in [*kept, *old_words] if switched and k not in raw}
