@@ -66,7 +66,7 @@ def params_schema(factory: Callable[..., Any]) -> ParamsSchema:
     try:
         signature = inspect.signature(factory)
     except (TypeError, ValueError):  # a builtin or an object without a signature: accept anything
-        return ParamsSchema(dataclasses.make_dataclass("Params", [], frozen=True), True, False)
+        return ParamsSchema(_empty(), True, False)
     hints = _hints(factory)
     specs: list[tuple[str, Any, Any]] = []
     open_ = False
@@ -90,8 +90,16 @@ def params_schema(factory: Callable[..., Any]) -> ParamsSchema:
             spec[2].default is not dataclasses.MISSING or spec[2].default_factory is not dataclasses.MISSING
         )
     )
-    name = f"{getattr(factory, '__name__', 'plugin')}Params"
-    return ParamsSchema(dataclasses.make_dataclass(name, specs, frozen=True), open_, False)
+    name = getattr(factory, "__name__", "plugin")
+    cls = dataclasses.make_dataclass(f"{name}Params", specs, frozen=True)
+    cls.__doc__ = f"The keywords of {name}."  # not make_dataclass's signature, which docs/config.md would show
+    return ParamsSchema(cls, open_, False)
+
+
+def _empty() -> type:
+    cls = dataclasses.make_dataclass("Params", [], frozen=True)
+    cls.__doc__ = "No keywords read (the callable has no signature)."
+    return cls
 
 
 def _hints(factory: Callable[..., Any]) -> dict[str, Any]:
