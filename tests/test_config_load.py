@@ -193,7 +193,7 @@ def test_unknown_top_level_key_lists_the_tables_too():
         (
             ["controller.horizn=5"],
             "controller.horizn",
-            "unknown key; valid keys: P, Q, R, accel_max, assumed_delay, astolfi_k",
+            "unknown key; valid keys: P, Q, R, accel_max, assumed_delay, control_horizon",
         ),
         (["plant.mismatch.mass=2.0"], "plant.mismatch.mass", "unknown key; valid keys: actuation_delay"),
         (['controller.dt="0.1"'], "controller.dt", "expected a number, got '0.1'"),
@@ -204,7 +204,7 @@ def test_unknown_top_level_key_lists_the_tables_too():
     ],
 )
 def test_the_measured_bad_inputs_keep_their_messages(overrides, key, problem):
-    """The cases of docs/config_validation.md not covered above."""
+    """Bad inputs as a user gives them, each with the converter's message (docs/config_validation.md, Conversion)."""
     with pytest.raises(ConfigError) as info:
         load_config("bad.toml", overrides, text=MINIMAL)
     assert (info.value.source, info.value.key) == ("--set", key)
