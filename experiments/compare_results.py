@@ -5,7 +5,8 @@ Run after regenerating the results with other library versions (docs/install.md)
     python experiments/compare_results.py OLD_CHECKOUT/experiments NEW_CHECKOUT/experiments [--json FILE]
 
 For every summary.md under both folders it pairs the rows of the per-level table (controller, level) and
-counts the rows whose cells changed; a success rate or median IE whose 95% intervals no longer overlap is a
+counts the rows whose cells changed, and names those the summary flags neither mixed nor chaotic (there a
+trial is a measurement, and a change is not round-off amplified by a bifurcating loop); a success rate or median IE whose 95% intervals no longer overlap is a
 change the project would claim (docs/robustness.md: a difference only where intervals separate). For every
 margins.md it pairs the cells (key, controller, direction) and lists those whose margin moved by more than
 the search's resolution. Prints a markdown report; ``--json`` writes the same as data.
@@ -64,10 +65,12 @@ def compare_summary(old: str, new: str) -> dict[str, Any]:
         return {}
 
     a, b = rows(old), rows(new)
-    changed, success_moved, separated = [], [], []
+    changed, success_moved, separated, steady = [], [], [], []
     for key in sorted(set(a) & set(b)):
         if a[key] != b[key]:
             changed.append(key)
+            if not (a[key].get("spread") or b[key].get("spread")):
+                steady.append(key)
         if a[key].get("success") != b[key].get("success"):
             success_moved.append((key, a[key]["success"], b[key]["success"]))
         for column in ("success 95% CI", "IE 95% CI"):
@@ -77,6 +80,7 @@ def compare_summary(old: str, new: str) -> dict[str, Any]:
         "rows": len(set(a) & set(b)),
         "unpaired": len(set(a) ^ set(b)),
         "changed": len(changed),
+        "changed_steady": [list(k) for k in steady],
         "success_moved": success_moved,
         "separated": separated,
     }
@@ -126,13 +130,14 @@ def compare(old_root: Path, new_root: Path) -> dict[str, Any]:
 def render(report: dict[str, Any]) -> str:
     """The report as markdown: a row per summary and per margins page."""
     lines = [
-        "| summary | rows | rows changed | success changed | intervals separated |",
-        "|---|---|---|---|---|",
+        "| summary | rows | rows changed | of them not flagged mixed or chaotic | success changed | intervals separated |",
+        "|---|---|---|---|---|---|",
     ]
     for name, s in report["summaries"].items():
         moved = "; ".join(f"{c} {lvl}: {x} -> {y}" for (c, lvl), x, y in s["success_moved"]) or "none"
         sep = "; ".join(f"{c} {lvl} {col}: {x} -> {y}" for (c, lvl), col, x, y in s["separated"]) or "none"
-        lines.append(f"| {name} | {s['rows']} | {s['changed']} | {moved} | {sep} |")
+        steady = "; ".join(f"{c} {lvl}" for c, lvl in s["changed_steady"]) or "none"
+        lines.append(f"| {name} | {s['rows']} | {s['changed']} | {steady} | {moved} | {sep} |")
     lines += ["", "| margins | cells | moved by more than the resolution |", "|---|---|---|"]
     for name, m in report["margins"].items():
         moved = "; ".join(f"{c} {side}: {x} -> {y}" for (_, c, side), x, y in m["moved"]) or "none"

@@ -23,6 +23,7 @@ from gymnasium import spaces
 from nlmpc_mj.config.experiments import DEFAULT_EXPERIMENT
 from nlmpc_mj.config.load import find_experiment, load_config, read_toml
 from nlmpc_mj.config.schema import ExperimentConfig, MismatchConfig, MpcOptions
+from nlmpc_mj.config.variants import with_values
 from nlmpc_mj.errors import ConfigError
 from nlmpc_mj.loop import SampleHold
 from nlmpc_mj.plants import Plant, make_plant, mujoco_plant
@@ -223,9 +224,8 @@ class DiffDriveEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         """The base with this reset's draws and plant seed (validated: a draw can be out of range)."""
         if not draws:
             return dataclasses.replace(self._base, seed=seed)
-        items = [f"{k}={toml_literal(v)}" for k, v in draws.items()]
         try:
-            return self._load([*items, f"seed={seed}"])
+            return with_values(self._base, {**draws, "seed": seed}, source=self._where.source)
         except ConfigError as exc:
             key = next((k for k in self._distributions if exc.key in linked(k)), exc.key)
             raise ConfigError(
@@ -243,7 +243,7 @@ class DiffDriveEnv(gymnasium.Env[np.ndarray, np.ndarray]):
                         f"the env randomises plant.mismatch.* and initial_state only, not {real}",
                     )
             try:
-                self._load([f"{real}={toml_literal(dist.a)}" for real in linked(key)])
+                with_values(self._base, dict.fromkeys(linked(key), dist.a), source=self._where.source)
             except ConfigError as exc:
                 detail = f"{exc.key}: " if exc.key and exc.key not in linked(key) else ""
                 raise ConfigError(self._where.source, self._where.key(key), detail + exc.problem) from None

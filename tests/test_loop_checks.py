@@ -218,8 +218,8 @@ def test_in_a_sweep_a_bad_output_is_an_error_row_with_the_line_and_no_resume_adv
 
     path = plugin(tmp_path)
     trial = {"index": 7, "controller": "bad", "level": "nominal", "seed": 1, "params": {}}
-    overrides = ["controller.type=badout:Bad", 'controller.params={kind = "three"}']
-    row = run_trial(str(path), overrides, trial, 0.05, None)
+    config = load_config(path, ["controller.type=badout:Bad", 'controller.params={kind = "three"}'])
+    row = run_trial(str(path), config, trial, 0.05, None)
     line = f"Bad.compute at sample {AT} (t = 1 s): the input has shape (3,), expected (2,) [u, w]"
     assert row["status"] == "error" and row["passed"] is False and row["error"] == line and row["steps"] == AT
     message = exit_message([row])

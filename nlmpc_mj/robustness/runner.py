@@ -1,7 +1,7 @@
 """Running sweeps: trials in a process pool (or on a Dask cluster), results.csv written as they finish.
 
-Only plain data crosses process boundaries: each worker builds its own controller and plant from the
-config. A trial that raises or blows up is a row with its reason; the sweep goes on.
+Each trial's typed config is made in the parent (``spec.trial_config``) and pickled to its worker, which
+builds its controller and plant from it. A trial that raises or blows up is a row with its reason; the sweep goes on.
 
 A worker process that dies (SIGKILL from the out-of-memory killer, a segfault in a compiled library)
 costs at most its own trial (docs/faults.md): the local pool keeps one task per worker in flight, so
