@@ -6,10 +6,11 @@ Run after regenerating the results with other library versions (docs/install.md)
 
 For every summary.md under both folders it pairs the rows of the per-level table (controller, level) and
 counts the rows whose cells changed, and names those the summary flags neither mixed nor chaotic (there a
-trial is a measurement, and a change is not round-off amplified by a bifurcating loop); a success rate or median IE whose 95% intervals no longer overlap is a
-change the project would claim (docs/robustness.md: a difference only where intervals separate). For every
-margins.md it pairs the cells (key, controller, direction) and lists those whose margin moved by more than
-the search's resolution. Prints a markdown report; ``--json`` writes the same as data.
+trial is a measurement, and a change is not round-off amplified by a bifurcating loop); a success rate or
+median IE whose 95% intervals no longer overlap is a change the project would claim (docs/robustness.md: a
+difference only where intervals separate). For every margins.md it pairs the cells (key, controller,
+direction) and lists those whose margin moved by more than the search's resolution. Prints a markdown
+report; ``--json`` writes the same as data.
 """
 
 from __future__ import annotations
@@ -97,7 +98,8 @@ def compare_margins(old: str, new: str) -> dict[str, Any]:
                     continue
                 for side in ("below nominal", "above nominal"):
                     match = _MARGIN.match(r.get(side, ""))
-                    out[(r["key"], r["controller"], side)] = (match[1] if match else r.get(side, ""), float(r["resolution"]))
+                    value = match[1] if match else r.get(side, "")
+                    out[(r["key"], r["controller"], side)] = (value, float(r["resolution"]))
         return out
 
     a, b = cells(old), cells(new)
@@ -130,7 +132,8 @@ def compare(old_root: Path, new_root: Path) -> dict[str, Any]:
 def render(report: dict[str, Any]) -> str:
     """The report as markdown: a row per summary and per margins page."""
     lines = [
-        "| summary | rows | rows changed | of them not flagged mixed or chaotic | success changed | intervals separated |",
+        "| summary | rows | rows changed | of them not flagged mixed or chaotic | success changed "
+        "| intervals separated |",
         "|---|---|---|---|---|---|",
     ]
     for name, s in report["summaries"].items():
