@@ -286,7 +286,7 @@ METRICS: tuple[Metric, ...] = (
         "MuJoCo's warnings by kind (its `mjData.warning` counters and its printed messages); one stderr line sums "
         "them ([errors.md](errors.md)). results.csv: the totals, and the same counts as JSON",
         "loop",
-        ("solver_warnings", "physics_warnings", "solver_warning_counts", "physics_warning_counts"),
+        ("solver_warning_total", "physics_warning_total", "solver_warning_counts", "physics_warning_counts"),
         _warning_cells,
     ),
     Metric(

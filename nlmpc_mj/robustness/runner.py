@@ -51,6 +51,9 @@ METRIC_COLUMNS = [*OUTCOME_COLUMNS, *CSV_COLUMNS]
 ADDED_COLUMNS = ("solver_warning_counts", "physics_warning_counts", "inputs_clipped")
 """Columns newer than results.csv files written before them: such a file (without them) is resumed by rewriting it
 with them, empty in its old rows."""
+RENAMED_COLUMNS = {"solver_warnings": "solver_warning_total", "physics_warnings": "physics_warning_total"}
+"""Older results.csv names of columns (their values unchanged): a file with them is resumed by rewriting it with
+the new names. ``physics_warnings`` is metrics.json's dict of MuJoCo's counters; the total has its own name."""
 SINGLE_THREAD = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 """The local workers' environment: single-threaded BLAS (one trial per core)."""
 NO_GL = {"MUJOCO_GL": "disable"}
@@ -599,8 +602,11 @@ def _prepare_append(results: Path, header: list[str]) -> bool:
     if not found and ",".join(header).startswith(results.read_text().strip()):  # a header cut short
         os.truncate(results, 0)
         return True
-    if found != header and found == [c for c in header if c not in ADDED_COLUMNS]:  # an older version's file
-        _rewrite(results, header, _parse_rows(results)[1])
+    renamed = [RENAMED_COLUMNS.get(c, c) for c in found]
+    if found != header and renamed == [c for c in header if c not in ADDED_COLUMNS]:
+        # an older version's file: its columns renamed, the newer ones added (empty in its rows)
+        rows = [{RENAMED_COLUMNS.get(k, k): v for k, v in row.items()} for row in _parse_rows(results)[1]]
+        _rewrite(results, header, rows)
         return False
     if found != header:
         raise OutputError(
@@ -615,7 +621,7 @@ def _prepare_append(results: Path, header: list[str]) -> bool:
 
 def warnings_message(rows: list[dict[str, Any]]) -> str | None:
     """The sweep's one stderr line of solver and MuJoCo warnings, summed over its trials; None without any."""
-    counts = {kind: [_count(r.get(f"{kind}_warnings")) for r in rows] for kind in ("solver", "physics")}
+    counts = {kind: [_count(r.get(f"{kind}_warning_total")) for r in rows] for kind in ("solver", "physics")}
     if not any(sum(c) for c in counts.values()):
         return None
     parts = [
@@ -623,7 +629,7 @@ def warnings_message(rows: list[dict[str, Any]]) -> str | None:
         for kind, c in counts.items()
         if sum(c)
     ]
-    return f"warning: {', '.join(parts)}; counts per trial in results.csv (solver_warnings, physics_warnings)"
+    return f"warning: {', '.join(parts)}; counts per trial in results.csv (solver_warning_total, physics_warning_total)"
 
 
 def _count(value: Any) -> int:

@@ -109,11 +109,12 @@ def test_a_sweeps_workers_keep_mujocos_warnings_off_its_stderr(tmp_path):
     assert "WARNING" not in proc.stderr and MESSAGE not in proc.stderr
     # One line for the whole sweep, its total the sum of the per-trial counts in results.csv.
     rows = list(csv.DictReader((tmp_path / "out" / "results.csv").open()))
-    total = sum(int(r["physics_warnings"]) for r in rows)
-    assert total > 0 and all(int(r["physics_warnings"]) > 0 for r in rows)
+    total = sum(int(r["physics_warning_total"]) for r in rows)
+    assert total > 0 and all(int(r["physics_warning_total"]) > 0 for r in rows)
+    assert all(sum(json.loads(r["physics_warning_counts"]).values()) == int(r["physics_warning_total"]) for r in rows)
     warned = [line for line in proc.stderr.splitlines() if "warning" in line.lower()]
     assert warned == [
         f"warning: {total} MuJoCo warnings in 2 trials; counts per trial in results.csv "
-        "(solver_warnings, physics_warnings)"
+        "(solver_warning_total, physics_warning_total)"
     ]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "push.toml"]

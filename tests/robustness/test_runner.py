@@ -54,8 +54,11 @@ OLD_METRIC_COLUMNS = [
 """results.csv's metric columns before the warnings' JSON columns and inputs_clipped, written out."""
 
 
-def test_the_columns_are_the_old_ones_then_the_added_ones():
-    assert [*OLD_METRIC_COLUMNS, *runner.ADDED_COLUMNS] == runner.METRIC_COLUMNS
+def test_the_columns_are_the_old_ones_renamed_then_the_added_ones():
+    renamed = [runner.RENAMED_COLUMNS.get(c, c) for c in OLD_METRIC_COLUMNS]
+    assert [*renamed, *runner.ADDED_COLUMNS] == runner.METRIC_COLUMNS
+    # one name, one meaning: metrics.json's physics_warnings is MuJoCo's counters (a dict), never a csv total
+    assert "physics_warnings" not in runner.METRIC_COLUMNS and "solver_warnings" not in runner.METRIC_COLUMNS
 
 
 def test_a_row_keeps_the_runs_warnings_as_totals_and_as_the_same_counts():
@@ -66,7 +69,7 @@ def test_a_row_keeps_the_runs_warnings_as_totals_and_as_the_same_counts():
         "warnings": {"solver": {"Infeasible_Problem_Detected": 2}, "physics": {"mjWARN_BADQACC": 3, "Linesearch": 4}},
     }
     row = runner._flatten(metrics)
-    assert row["solver_warnings"] == 2 and row["physics_warnings"] == 7
+    assert row["solver_warning_total"] == 2 and row["physics_warning_total"] == 7
     assert json.loads(row["physics_warning_counts"]) == metrics["warnings"]["physics"]
     assert json.loads(row["solver_warning_counts"]) == metrics["warnings"]["solver"]
     assert (row["max_abs_u"], row["max_abs_w"]) == (1.5, 2.5) and row["tipped"] is False  # kinematic: no tipping
@@ -74,14 +77,16 @@ def test_a_row_keeps_the_runs_warnings_as_totals_and_as_the_same_counts():
 
 
 def test_resume_reads_and_extends_a_results_csv_without_the_added_columns(sweep, tmp_path):
-    """A file an older version wrote (its rows' metrics up to physics_warnings): resumed, it is rewritten with the
-    new columns (empty in its rows) and the new rows; it reads as a fresh run's file, the new columns aside."""
+    """A file an older version wrote (its rows' metrics up to the warnings' totals, under their old names):
+    resumed, it is rewritten with the new names and columns (empty in its rows) and the new rows; it reads as a
+    fresh run's file, the new columns aside."""
     fresh = run(sweep, Inline(), tmp_path / "fresh.csv")
     old = tmp_path / "old.csv"
+    old_name = {new: name for name, new in runner.RENAMED_COLUMNS.items()}
     with (tmp_path / "fresh.csv").open(newline="") as handle:
         reader = csv.DictReader(handle)
-        header = [c for c in reader.fieldnames if c not in runner.ADDED_COLUMNS]
-        kept = [row for row in reader if int(row["index"]) < 5]
+        header = [old_name.get(c, c) for c in reader.fieldnames if c not in runner.ADDED_COLUMNS]
+        kept = [{old_name.get(k, k): v for k, v in row.items()} for row in reader if int(row["index"]) < 5]
     with old.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=header, extrasaction="ignore")
         writer.writeheader()
