@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from nlmpc_mj import load_config, robot, run_experiment
-from nlmpc_mj.config.schema import ESTIMATED_PARAMETERS, EstimatorConfig
+from nlmpc_mj.config.schema import ESTIMATED_PARAMETERS, MheConfig
 from nlmpc_mj.drive import wheel_increments
 from nlmpc_mj.estimation.ekf import Ekf
 from nlmpc_mj.estimation.mhe import Mhe
@@ -78,7 +78,7 @@ def stream(seed: int = 0) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray
     return first, samples
 
 
-def run_pair(cfg: EstimatorConfig, first: np.ndarray, samples: list, timed: bool = True) -> dict:
+def run_pair(cfg: MheConfig, first: np.ndarray, samples: list, timed: bool = True) -> dict:
     """A fresh EKF and MHE on the stream, side by side: each sample's time [ms] per filter, and the MHE's
     failures and iterations."""
     filters = {
@@ -101,7 +101,7 @@ def run_pair(cfg: EstimatorConfig, first: np.ndarray, samples: list, timed: bool
     return {"times": times, "failures": mhe.failures, "iterations": iterations, "scales": mhe.scales.tolist()}
 
 
-def run_ekf_alone(cfg: EstimatorConfig, first: np.ndarray, samples: list) -> list[float]:
+def run_ekf_alone(cfg: MheConfig, first: np.ndarray, samples: list) -> list[float]:
     """Each sample's time [ms] of an EKF run on its own (nothing between its samples to evict its data from the
     caches, as the MHE's solve does in run_pair)."""
     ekf = Ekf(cfg, WHEEL_RADIUS, TRACK_WIDTH, TIMESTEP, first)
@@ -122,7 +122,7 @@ def compare_solvers(first: np.ndarray, samples: list, repeats: int) -> dict:
     difference from the default's, one MHE per setting side by side (after one untimed repeat)."""
     out = {}
     for horizon in (10, 20):
-        cfg = EstimatorConfig(type="mhe", horizon=horizon, encoder_std=ENCODER_STD, estimate=ESTIMATED_PARAMETERS)
+        cfg = MheConfig(horizon=horizon, encoder_std=ENCODER_STD, estimate=ESTIMATED_PARAMETERS)
         times: dict[str, list[float]] = {name: [] for name in SOLVERS}
         gaps = dict.fromkeys(SOLVERS, 0.0)
         for repeat in range(repeats + 1):
@@ -162,7 +162,7 @@ def main() -> None:
     results = {}
     print(f"{len(samples)} samples of 0.2 s, {args.repeats} repeats; per-sample predict + correct [ms]")
     for case, estimate in CASES.items():
-        cfg = EstimatorConfig(type="mhe", horizon=10, encoder_std=ENCODER_STD, estimate=tuple(estimate))
+        cfg = MheConfig(horizon=10, encoder_std=ENCODER_STD, estimate=tuple(estimate))
         run_pair(cfg, first, samples)  # untimed: builds (or compiles) the MHE's solver
         runs = [run_pair(cfg, first, samples) for _ in range(args.repeats)]
         ekf = np.concatenate([r["times"]["ekf"] for r in runs])

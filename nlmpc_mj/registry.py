@@ -1,4 +1,4 @@
-"""Registries: the names a config may give for a controller, a plant or a reference, and plug-ins.
+"""Registries: the names a config may give for a controller, a plant, a reference or an estimator, and plug-ins.
 
 A kind (``controller.type``, ``plant.type``, ``reference.type``) names one of three things:
 
@@ -9,6 +9,8 @@ A kind (``controller.type``, ``plant.type``, ``reference.type``) names one of th
   work in every process that has the package;
 - ``module:attr``, imported with the given folders first on ``sys.path`` (the loader gives the config
   file's folder). docs/plugins.md states the contract each kind's ``attr`` must keep.
+
+The estimators (``estimator.type``, :mod:`nlmpc_mj.estimation`) are shipped names only.
 
 Lookups are by name only, so a config that names a plug-in can be pickled to another process or a
 Dask worker and resolved there.
@@ -69,10 +71,11 @@ class Registry(Generic[F]):
 
     Args:
         kind: The config key the names are given in, e.g. ``controller.type`` (named in errors).
-        group: The entry-point group of installed packages' names, e.g. ``nlmpc_mj.controllers``.
+        group: The entry-point group of installed packages' names, e.g. ``nlmpc_mj.controllers``; None for a
+            kind of shipped names only (no entry points, no ``module:attr``: the estimators).
     """
 
-    def __init__(self, kind: str, group: str) -> None:
+    def __init__(self, kind: str, group: str | None) -> None:
         self.kind = kind
         self.group = group
         self._entries: dict[str, Entry[F]] = {}
@@ -123,6 +126,8 @@ class Registry(Generic[F]):
 
     def valid(self) -> str:
         """The valid values, as an error message lists them."""
+        if self.group is None:
+            return ", ".join(self.names())
         return ", ".join(self.names()) + ", or module:attr (a plug-in; docs/plugins.md)"
 
     def resolve(self, name: str, search: Sequence[str] = ()) -> Callable[..., Any]:
@@ -136,7 +141,7 @@ class Registry(Generic[F]):
             PluginError: unknown name, malformed ``module:attr``, a module that does not import (its error in
                 one line), or an attribute that is missing or not callable.
         """
-        if not is_plugin(name):
+        if not is_plugin(name) or self.group is None:
             return self.entry(name).factory
         return load_attr(name, search)
 
@@ -147,7 +152,7 @@ class Registry(Generic[F]):
         Raises:
             PluginError: as :meth:`resolve`, or an entry point that does not load.
         """
-        if is_plugin(name):
+        if is_plugin(name) and self.group is not None:
             return load_attr(name, search)
         entry = self.entry(name)
         if entry.point is None:
@@ -155,7 +160,7 @@ class Registry(Generic[F]):
         return _load(entry.point)
 
     def _read_entry_points(self) -> None:
-        if self._entry_points_read:
+        if self._entry_points_read or self.group is None:
             return
         self._entry_points_read = True
         for point in importlib.metadata.entry_points(group=self.group):

@@ -4,9 +4,10 @@ The schema's frozen dataclasses (:mod:`nlmpc_mj.config.schema`, the controllers'
 :mod:`nlmpc_mj.config.options`) document each field in its ``metadata["doc"]``; this module walks
 :func:`dataclasses.fields` from :class:`~nlmpc_mj.config.schema.ExperimentConfig` and prints one table per
 TOML table, with each key's dotted name, type, default, constraints and documentation: ``[controller]`` once
-per registered controller (its entry's options class), and the ``[controller.params]`` of every installed
-controller nlmpc-mj does not ship (and of ``--plugin module:attr``). ``docs/config.md`` is its output with
-nothing installed, and a test checks that it is current, so the page cannot drift from the code.
+per registered controller (its entry's options class), ``[estimator]`` once per estimator, and the
+``[controller.params]`` of every installed controller nlmpc-mj does not ship (and of ``--plugin module:attr``).
+``docs/config.md`` is its output with nothing installed, and a test checks that it is current, so the page
+cannot drift from the code.
 
 Regenerate it with::
 
@@ -36,7 +37,7 @@ from nlmpc_mj.config.options import (
     PluginConfig,
     SamsonConfig,
 )
-from nlmpc_mj.config.schema import ExperimentConfig
+from nlmpc_mj.config.schema import EkfConfig, EstimatorConfig, ExperimentConfig, MheConfig
 
 CONTROLLER_SECTIONS: tuple[tuple[str, type, type | None], ...] = (
     ("[controller]", ControllerOptions, None),
@@ -49,6 +50,13 @@ CONTROLLER_SECTIONS: tuple[tuple[str, type, type | None], ...] = (
     ("[controller] with a plug-in type (module:attr, or an installed package's name)", PluginConfig, MpcOptions),
 )
 """The controllers' options, each with the keys it adds to its parent's (title, class, parent)."""
+
+ESTIMATOR_SECTIONS: tuple[tuple[str, type, type | None], ...] = (
+    ("[estimator]", EstimatorConfig, None),
+    ('[estimator] with type = "ekf"', EkfConfig, EstimatorConfig),
+    ('[estimator] with type = "mhe"', MheConfig, EstimatorConfig),
+)
+"""The estimators' options (nlmpc_mj.estimation.ESTIMATORS), each with the keys it adds to the shared ones."""
 
 COMMAND = "python -m nlmpc_mj.config.docs --out docs/config.md"
 """The command that regenerates the committed page."""
@@ -158,7 +166,7 @@ def _constraints(meta: typing.Mapping[str, Any]) -> str:
     """The validation hints kept beside a field's doc, in words."""
     words = []
     for name, value in meta.items():
-        if name in ("doc", "words", "strings"):
+        if name in ("doc", "words", "strings", "plugins"):
             continue
         if name == "positive" and value:
             words.append("> 0")
@@ -177,7 +185,7 @@ def _constraints(meta: typing.Mapping[str, Any]) -> str:
         elif name == "expression" and value:
             words.append("an expression in t")
         elif name == "registry":
-            words.append(f"a registered {value} or module:attr")
+            words.append(f"a registered {value}" + (" or module:attr" if meta.get("plugins", True) else ""))
         elif name == "table" and value:
             words.append("the plug-in's keys")
         elif name == "binds" and value:
@@ -235,6 +243,12 @@ def sections(
     for key, f, variants in nested:
         if variants == [ControllerOptions]:
             yield from controller_sections()
+            continue
+        if variants == [EstimatorConfig]:
+            for i, (title, options, parent) in enumerate(ESTIMATOR_SECTIONS):
+                for section in sections(options, key, title, skip=parent):
+                    lead = _cell(f.metadata.get("doc", "")) if i == 0 else ""
+                    yield dataclasses.replace(section, summary=" ".join(s for s in (lead, section.summary) if s))
             continue
         doc = _cell(f.metadata.get("doc", ""))
         optional = type(None) in _members(_hints(cls)[f.name])
@@ -322,7 +336,8 @@ def render(plugins: Sequence[str] = ()) -> str:
         "when this page and the code disagree). `[controller]`'s keys depend on its `type`: the keys every",
         "controller has, then those of each controller's options class; a plug-in's `[controller.params]` are",
         "its own (docs/plugins.md), listed here for every installed one when the page is generated (and for",
-        "`--plugin module:attr`). A key is written in its table (`[controller]`, then `u_bounds = [-1.0, 1.0]`) or",
+        "`--plugin module:attr`). `[estimator]`'s keys depend on its `type` too: the keys every estimator has,",
+        "then those each adds. A key is written in its table (`[controller]`, then `u_bounds = [-1.0, 1.0]`) or",
         "dotted on the command line (`--set controller.u_bounds=[-1.0,1.0]`). Unknown keys, wrong types",
         "and values outside the constraints are errors at load time. Defaults: *absent* means no value",
         "unless one is given (TOML has no null), and the meaning says what that means; *resolved at load*",

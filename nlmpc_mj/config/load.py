@@ -24,7 +24,9 @@ from nlmpc_mj.config.resolve import (
     check_plant_type,
     controller_options,
     convert_controller,
+    convert_estimator,
     default_timestep,
+    estimator_options,
     finish,
     resolve_robot,
 )
@@ -108,7 +110,13 @@ def _build_config(raw: dict[str, Any], origin: Origin) -> ExperimentConfig:
     droppable = {k for k in [*given, *words] if switched and origin.setter_for(f"controller.{k}") is None}
     controller, words = controller_options(given, words, droppable, plant, origin)
     reference = _build_reference(table(raw.pop("reference", {}), "reference", source), origin)
-    cfg = build(ExperimentConfig, raw, "", source, controller=controller, plant=plant, reference=reference)
+    estimator_given = convert_estimator(table(raw.pop("estimator", {}), "estimator", source), source)
+    switched = origin.setter_for("estimator.type") is not None
+    droppable = {k for k in estimator_given if switched and origin.setter_for(f"estimator.{k}") is None}
+    estimator = estimator_options(estimator_given, droppable, origin)
+    cfg = build(
+        ExperimentConfig, raw, "", source, controller=controller, plant=plant, reference=reference, estimator=estimator
+    )
     return finish(cfg, words, origin)
 
 

@@ -1,5 +1,5 @@
-"""Resolving a config: the controller's options class, the defaults that follow from other keys, the robot's
-words and paths, the plug-in's params; then the cross-field checks.
+"""Resolving a config: the controller's and the estimator's options classes, the defaults that follow from other
+keys, the robot's words and paths, the plug-in's params; then the cross-field checks.
 
 Shared by the loader (:mod:`nlmpc_mj.config.load`) and variants (:mod:`nlmpc_mj.config.variants`), so that a
 variant of a config is exactly the config a file with its values would load as.
@@ -27,7 +27,7 @@ from nlmpc_mj.config.options import (
 )
 from nlmpc_mj.config.origin import Origin
 from nlmpc_mj.config.plugins import check_params
-from nlmpc_mj.config.schema import ExperimentConfig, PlantConfig
+from nlmpc_mj.config.schema import ESTIMATOR_CLASSES, EstimatorConfig, ExperimentConfig, PlantConfig
 from nlmpc_mj.errors import ConfigError
 from nlmpc_mj.registry import PluginError, is_plugin
 
@@ -171,6 +171,71 @@ def _check_model(ctrl: ControllerConfig, words: Mapping[str, str], origin: Origi
         )
 
 
+def estimator_class(name: Any, source: str) -> type[EstimatorConfig]:
+    """The options class of ``estimator.type``, as its registry entry names it.
+
+    Raises:
+        ConfigError: ``name`` is not a string, or not registered.
+    """
+    from nlmpc_mj.estimation.filters import ESTIMATORS
+
+    if not isinstance(name, str):
+        raise ConfigError(source, "estimator.type", f"expected a string, got {name!r}; valid: {ESTIMATORS.valid()}")
+    try:
+        entry = ESTIMATORS.entry(name)
+    except PluginError as exc:
+        raise ConfigError(source, "estimator.type", str(exc)) from None
+    return entry.config_class or EstimatorConfig
+
+
+def convert_estimator(raw: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """[estimator]'s values converted, each by the options class of the type given (or, for a key of another
+    estimator, by that estimator's class: a bad value is an error even where the key is dropped).
+
+    Raises:
+        ConfigError: an unknown type, a key of no estimator, or a bad value.
+    """
+    cls = estimator_class(raw.get("type", "none"), source)
+    own, _ = fields(cls)
+    values: dict[str, Any] = {}
+    for name, value in raw.items():
+        owner = cls if name in own else next((c for c in ESTIMATOR_CLASSES if name in fields(c)[0]), None)
+        if owner is None:
+            raise ConfigError(source, f"estimator.{name}", f"unknown key; valid keys: {', '.join(sorted(own))}")
+        known, hints = fields(owner)
+        values[name] = convert(value, hints[name], known[name].metadata, f"estimator.{name}", source)
+    return values
+
+
+def estimator_options(given: Mapping[str, Any], droppable: set[str], origin: Origin) -> EstimatorConfig:
+    """The estimator's options from the values given (converted, :func:`convert_estimator`).
+
+    Args:
+        given: Values by field name, including ``type`` if given.
+        droppable: Keys given by an earlier layer than the type (the file's, when a --set or a variant
+            switches the type): dropped where the new type has no such key.
+        origin: Where the values came from.
+
+    Raises:
+        ConfigError: a key of another estimator given with this type (``horizon`` with ekf), from the side of
+            the key the user set last.
+    """
+    name = given.get("type", "none")
+    cls = estimator_class(name, origin.source)
+    own, _ = fields(cls)
+    for key in given:
+        if key not in own and key not in droppable:
+            owners = " or ".join(repr(c.type) for c in ESTIMATOR_CLASSES if key in fields(c)[0])
+            valid = ", ".join(sorted(own))
+            raise origin.blame(
+                {
+                    f"estimator.{key}": f"needs estimator.type = {owners}, not {name!r}; valid keys: {valid}",
+                    "estimator.type": f"{name} has no estimator.{key} (a key of {owners}); use it, or remove {key}",
+                }
+            )
+    return cls(**{k: v for k, v in given.items() if k in own})
+
+
 def default_timestep(plant_raw: Mapping[str, Any]) -> dict[str, Any]:
     """plant.timestep: 0.002 s (physics) for MuJoCo, 0.001 s for the kinematic plant."""
     if "timestep" in plant_raw:
@@ -282,7 +347,10 @@ __all__ = [
     "controller_class",
     "controller_options",
     "convert_controller",
+    "convert_estimator",
     "default_timestep",
+    "estimator_class",
+    "estimator_options",
     "finish",
     "resolve_robot",
 ]

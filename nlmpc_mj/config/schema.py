@@ -41,6 +41,7 @@ from nlmpc_mj.config.origin import Provenance
 
 __all__ = [
     "ESTIMATED_PARAMETERS",
+    "ESTIMATOR_CLASSES",
     "FEEDBACK_TYPES",
     "MPC_TYPES",
     "REFERENCE_TYPES",
@@ -50,12 +51,14 @@ __all__ = [
     "ControllerOptions",
     "ControllerType",
     "Discretisation",
+    "EkfConfig",
     "EstimatorConfig",
     "ExperimentConfig",
     "FeedbackLawOptions",
     "FigureEightReference",
     "LinearisedConfig",
     "Matrix",
+    "MheConfig",
     "MismatchConfig",
     "MpcOptions",
     "Params",
@@ -227,18 +230,24 @@ ESTIMATED_PARAMETERS = ("wheel_radius_left_scale", "wheel_radius_right_scale", "
 
 @dataclass(frozen=True)
 class EstimatorConfig:
-    """State estimation: fuse the measured pose (noisy, delayed) with odometry (docs/estimation.md).
+    """State estimation: fuse the measured pose (noisy, delayed) with odometry (docs/estimation.md). These are
+    the keys every estimator has (all that type = "none" has); the type's registry entry names its options
+    class (nlmpc_mj.estimation.ESTIMATORS), which adds its own keys.
 
     Odometry is the wheel encoders on the MuJoCo plant (with plant.mismatch.encoder_noise_std), the applied
     input on the kinematic plant. The noise settings are the estimator's beliefs; it never reads the plant's
     true mismatch.
     """
 
-    type: Literal["none", "ekf", "mhe"] = field(
+    type: str = field(
         default="none",
-        metadata=doc("none: the controller sees the measurement; ekf: extended Kalman filter; mhe: moving horizon."),
+        metadata=doc(
+            "none: the controller sees the measurement; ekf: the extended Kalman filter; mhe: the moving-horizon "
+            "estimator. It chooses the other keys of [estimator].",
+            registry="estimator name",
+            plugins=False,
+        ),
     )
-    horizon: int = field(default=10, metadata=doc("mhe: the window, in control samples.", minimum=1))
     measurement_std: tuple[float, float, float] = field(
         default=(0.005, 0.005, 0.01),
         metadata=doc("Assumed std of the measured pose [m, m, rad].", positive=True, bound=10.0),
@@ -277,6 +286,26 @@ class EstimatorConfig:
 
 
 @dataclass(frozen=True)
+class EkfConfig(EstimatorConfig):
+    """The extended Kalman filter: the keys every estimator has, none of its own (its slip gate is a constant,
+    the 99% point of the chi-square distribution with 3 degrees of freedom; docs/estimation.md)."""
+
+    type: str = field(default="ekf", metadata=doc("ekf (see estimator.type)."))
+
+
+@dataclass(frozen=True)
+class MheConfig(EstimatorConfig):
+    """The moving-horizon estimator: the keys every estimator has, and its window."""
+
+    type: str = field(default="mhe", metadata=doc("mhe (see estimator.type)."))
+    horizon: int = field(default=10, metadata=doc("The window, in control samples.", minimum=1))
+
+
+ESTIMATOR_CLASSES: tuple[type[EstimatorConfig], ...] = (EstimatorConfig, EkfConfig, MheConfig)
+"""Every estimator options class nlmpc-mj defines (a key of none of them is unknown for every type)."""
+
+
+@dataclass(frozen=True)
 class ExperimentConfig:
     """One closed-loop experiment: plant, controller, reference, initial condition and duration."""
 
@@ -296,7 +325,10 @@ class ExperimentConfig:
     )
     reference: ReferenceConfig = field(default_factory=SetpointReference)
     plant: PlantConfig = field(kw_only=True)
-    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    estimator: EstimatorConfig = field(
+        default_factory=EstimatorConfig,
+        metadata=doc("The estimator; its type chooses its options class (EstimatorConfig, EkfConfig, MheConfig)."),
+    )
     provenance: Provenance = field(default_factory=Provenance, compare=False, repr=False, metadata={"internal": True})
     """Where each value came from (the file, a --set, a variant), for errors found after loading; not a key."""
 

@@ -22,7 +22,9 @@ from nlmpc_mj.config.resolve import (
     check_plant_type,
     controller_options,
     convert_controller,
+    convert_estimator,
     default_timestep,
+    estimator_options,
     finish,
     resolve_robot,
 )
@@ -43,7 +45,9 @@ def with_values(config: ExperimentConfig, values: Mapping[str, Any], source: str
             ``{"plant.mismatch.track_width_scale": 1.1, "seed": 3, "controller.type": "samson"}``. A
             ``controller.type`` switches the controller's options class: the keys the config was given that the
             new type has are kept, the others dropped (unless they bind, e.g. a lateral_accel_max on a
-            feedback law), and its defaults follow again (a feedback law's dt is the plant's step).
+            feedback law), and its defaults follow again (a feedback law's dt is the plant's step). An
+            ``estimator.type`` switches the estimator's options class in the same way (an MHE's horizon is
+            dropped for the EKF).
         source: Named in errors about these values, e.g. ``"sweep.toml: controllers.samson"``.
 
     A new ``reference.type`` is a new reference of the values given for it (the old one's keys are not
@@ -101,9 +105,7 @@ def _apply(config: ExperimentConfig, values: Mapping[str, Any], origin: Origin) 
             plant = resolve_robot(plant, origin)
     origin.derived["plant.timestep"] = "plant.type"
     if "estimator" in tree:
-        changes["estimator"] = _replaced(
-            config.estimator, table(tree["estimator"], "estimator", source), "estimator", source
-        )
+        changes["estimator"] = _estimator(config, tree["estimator"], origin)
     if "reference" in tree:
         changes["reference"] = _reference(config, table(tree["reference"], "reference", source), source)
     controller, words = _controller(config, tree.get("controller", {}), plant, values, origin)
@@ -135,6 +137,20 @@ def _controller(
     words = {**{k: w for k, w in old_words.items() if k not in converted}, **words}
     droppable = {k for k in [*kept, *old_words] if switched and k not in raw}
     return controller_options(merged, words, droppable, plant, origin)
+
+
+def _estimator(config: ExperimentConfig, new: Any, origin: Origin) -> Any:
+    """The estimator's options: the keys given before, the new ones over them; a new type switches the options
+    class, keeping the keys given before that it has and dropping the others."""
+    new = table(new, "estimator", origin.source)
+    old = config.estimator
+    given = config.provenance.given
+    kept = {f.name: getattr(old, f.name) for f in dataclasses.fields(old) if f"estimator.{f.name}" in given}
+    kept["type"] = new.get("type", old.type)
+    converted = convert_estimator({"type": kept["type"], **new}, origin.source)
+    switched = converted["type"] != old.type
+    droppable = {k for k in kept if switched and k not in new}
+    return estimator_options({**kept, **converted}, droppable, origin)
 
 
 def _replaced(obj: Any, tree: Mapping[str, Any], prefix: str, source: str) -> Any:

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from nlmpc_mj.config.schema import ESTIMATED_PARAMETERS, EstimatorConfig, QpSolverName
+from nlmpc_mj.config.schema import ESTIMATED_PARAMETERS, MheConfig, QpSolverName
 from nlmpc_mj.controllers.mhe_nlp import QP_SOLVER, MheLayout, sample_function
 from nlmpc_mj.controllers.solvers import BufferedCall, succeeded
 from nlmpc_mj.drive import NOMINAL_SCALES
@@ -58,7 +58,7 @@ class Mhe(PoseAndScales):
 
     def __init__(
         self,
-        cfg: EstimatorConfig,
+        cfg: MheConfig,
         radius: float,
         track: float,
         timestep: float,

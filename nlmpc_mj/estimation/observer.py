@@ -6,52 +6,25 @@ measurement it fuses is that old): it dead-reckons the increments up to then and
 With ``delay_compensation``, the pose is then predicted to the present over the delay, by the odometry
 (with the estimated scales) where there is an estimator and by the inputs already sent where there is
 none; and with ``computation_delay = "measured"`` on over the last solve's time with the input that holds
-meanwhile, to where the robot will be when the new input applies. docs/estimation.md states the method.
+meanwhile, to where the robot will be when the new input applies. The filter is the one ``estimator.type``
+names in :data:`~nlmpc_mj.estimation.filters.ESTIMATORS`. docs/estimation.md states the method.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
 from nlmpc_mj.config.schema import ESTIMATED_PARAMETERS, ExperimentConfig
 from nlmpc_mj.drive import NOMINAL_SCALES, input_map
-from nlmpc_mj.estimation.ekf import Ekf
+from nlmpc_mj.estimation.filters import Filter, make_filter
 from nlmpc_mj.estimation.odometry import integrate, pieces
 from nlmpc_mj.unicycle import exact_step_scalar
 
 SETTLE_TIME = 0.02
 """[s] after a command starts to apply at which odometry starts a new arc: about two time constants of the
 robot's wheel-speed loop (docs/mujoco_plant.md), after which the wheels turn at nearly constant speed."""
-
-
-class Filter(Protocol):
-    """A filter of pose and scales on odometry (:class:`~nlmpc_mj.estimation.ekf.Ekf`, the MHE)."""
-
-    estimated: list[int]
-    """Indices into (sL, sR, sB) of the parameters estimated."""
-    failures: int
-    """Samples whose estimate failed (an MHE solve) and were dead-reckoned instead."""
-
-    @property
-    def scales(self) -> np.ndarray:
-        """(sL, sR, sB): the estimates, and 1 for those not estimated."""
-        ...
-
-    @property
-    def pose(self) -> np.ndarray:
-        """The pose estimate [x, y, theta]."""
-        ...
-
-    def predict(self, sums: np.ndarray, steps: np.ndarray) -> None:
-        """Dead-reckon arcs of summed wheel increments (m, 2) [rad] over ``steps`` (m,) plant steps each."""
-        ...
-
-    def correct(self, measured: np.ndarray) -> None:
-        """Fuse a measured pose [x, y, theta]."""
-        ...
 
 
 @dataclass(frozen=True)
@@ -88,6 +61,7 @@ class Observer:
         self.lag = round((ctrl.assumed_delay or 0.0) / self.h) if self.compensate else 0
         self.measured_compute = self.compensate and cfg.plant.mismatch.computation_delay == "measured"
         self.filter: Filter | None = None
+        self.started = False  # the filter is built at the first measurement (none's is None)
         self.increments = np.zeros((0, 2))  # each plant step's from step ``origin`` on
         self.origin = 0
         self.filtered_to = 0  # the filter's time, in plant steps
@@ -118,16 +92,14 @@ class Observer:
         wheel increments (n, 2) [rad] of the steps since the last update."""
         self.increments = np.concatenate([self.increments, np.asarray(increments, dtype=float).reshape(-1, 2)])
         target = max(0, step - self.lag)
-        if self.cfg.type == "none":
-            filtered = np.asarray(measured, dtype=float).copy()
-        else:
-            if self.filter is None:
-                self.filter = self._make_filter(measured)
-            else:
-                sums, steps = self._arcs(self.filtered_to, target)
-                self.filter.predict(sums, steps)
-                self.filter.correct(measured)
-            filtered = self.filter.pose
+        if not self.started:
+            self.filter = make_filter(self.cfg, self.radius, self.track, self.h, measured)
+            self.started = True
+        elif self.filter is not None:
+            sums, steps = self._arcs(self.filtered_to, target)
+            self.filter.predict(sums, steps)
+            self.filter.correct(measured)
+        filtered = self.filter.pose if self.filter is not None else np.asarray(measured, dtype=float).copy()
         self.filtered_to = target
         state = filtered
         if self.compensate:
@@ -144,13 +116,6 @@ class Observer:
         """The command the loop applies from plant step ``first_step`` on, and the solve's wall time [s]."""
         self.commands.append((first_step, np.asarray(command, dtype=float).copy()))
         self.last_solve = solve_time
-
-    def _make_filter(self, measured: np.ndarray) -> Filter:
-        if self.cfg.type == "ekf":
-            return Ekf(self.cfg, self.radius, self.track, self.h, measured)
-        from nlmpc_mj.estimation.mhe import Mhe
-
-        return Mhe(self.cfg, self.radius, self.track, self.h, measured)
 
     def _forward(self, pose: np.ndarray, start: int, end: int) -> np.ndarray:
         """The pose at step ``end`` from the pose at step ``start``: by odometry with an estimator, else by the

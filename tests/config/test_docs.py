@@ -9,7 +9,7 @@ from paths import ROOT
 
 from nlmpc_mj.config import docs as reference
 from nlmpc_mj.config.options import OPTION_CLASSES
-from nlmpc_mj.config.schema import ControllerConfig, ExperimentConfig
+from nlmpc_mj.config.schema import ESTIMATOR_CLASSES, ControllerConfig, ExperimentConfig
 
 DOCS = ROOT / "docs" / "config.md"
 
@@ -36,6 +36,11 @@ def _all_fields(cls: type, prefix: str = "") -> list[tuple[str, dataclasses.Fiel
         if key == "controller":  # one options class per controller: each field of each
             every = [(k, g, n) for c in OPTION_CLASSES for k, g, n in _all_fields(c, "controller.")]
             out += [e for e in every if "(see controller.type)" not in e[1].metadata["doc"]]  # a class's own name
+            continue
+        if key == "estimator":  # one options class per estimator: the table, and each field of each
+            out.append((key, f, True))
+            every = [e for c in ESTIMATOR_CLASSES for e in _all_fields(c, "estimator.")]
+            out += [e for e in every if "(see estimator.type)" not in e[1].metadata["doc"]]  # a class's own name
             continue
         args = typing.get_args(hints[f.name]) or (hints[f.name],)
         tables = [a for a in args if dataclasses.is_dataclass(a)]
