@@ -6,7 +6,7 @@ import sys
 import pytest
 
 BAD = [
-    (['estimator.type="kalman"'], "estimator.type", "'kalman' is not valid; valid: none, ekf, mhe"),
+    (['estimator.type="kalman"'], "estimator.type", "unknown type 'kalman'; valid: none, ekf, mhe"),
     (['estimator.type="ekf"', 'estimator.estimate=["mass_scale"]'], "estimator.estimate", "no parameter 'mass_scale'"),
     (
         ['estimator.type="ekf"', 'estimator.estimate=["track_width_scale", "track_width_scale"]'],

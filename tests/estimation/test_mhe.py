@@ -9,7 +9,7 @@ import pytest
 from kalman import at_rest, drive_with_exact_measurements
 from scipy.optimize import least_squares
 
-from nlmpc_mj.config.schema import ESTIMATED_PARAMETERS, EstimatorConfig
+from nlmpc_mj.config.schema import ESTIMATED_PARAMETERS, MheConfig
 from nlmpc_mj.controllers.mhe_nlp import MheLayout, build_mhe, odometry
 from nlmpc_mj.drive import wheel_increments
 from nlmpc_mj.estimation.ekf import Ekf
@@ -65,7 +65,7 @@ def test_at_rest_it_is_the_kalman_filter_of_a_random_walk():
     """No motion, exact encoders: a linear model (F = I, Q the pose random walk). The window of 10 fills and
     then slides over 25 samples, so the arrival cost carries the rest: the estimate is the Kalman filter's,
     computed here by hand."""
-    cfg = EstimatorConfig(type="mhe", horizon=10, encoder_std=0.0, process_std=(0.01, 0.02, 0.03))
+    cfg = MheConfig(horizon=10, encoder_std=0.0, process_std=(0.01, 0.02, 0.03))
     mhe = Mhe(cfg, R, B, H, np.array([0.0, 0.0, 0.4]), gate=math.inf)
     for x, _ in at_rest(mhe, cfg, samples=25, steps=100, heading=0.4, h=H):
         assert mhe.pose == pytest.approx(x, abs=1e-9)
@@ -75,7 +75,7 @@ def test_at_rest_it_is_the_kalman_filter_of_a_random_walk():
 
 def test_at_rest_with_encoder_noise_it_is_the_ekf():
     """Encoder noise at rest: the pose covariance grows along the wheels' motion (the EKF's G), still linear."""
-    cfg = EstimatorConfig(type="mhe", horizon=10, encoder_std=0.3)
+    cfg = MheConfig(horizon=10, encoder_std=0.3)
     pose0 = np.array([0.2, -0.1, 1.3])
     mhe, ekf = Mhe(cfg, R, B, H, pose0, gate=math.inf), Ekf(cfg, R, B, H, pose0, gate=math.inf)
     rng = np.random.default_rng(4)
@@ -117,7 +117,7 @@ def test_a_window_of_one_sample_is_the_ekf():
     """horizon = 1: the window is the arrival cost and one measurement, the arrival cost the EKF's prediction
     linearised at the last estimate, so the MHE is the EKF, scales and all, on a moving robot. Samples of one
     to five arcs (more than the window was built for, which rebuilds it)."""
-    cfg = EstimatorConfig(type="mhe", horizon=1, encoder_std=0.2, estimate=SCALES)
+    cfg = MheConfig(horizon=1, encoder_std=0.2, estimate=SCALES)
     drive = _drive(30, np.array([1.0, 1.1, 1.05]), seed=5, encoder_std=0.2)
     mhe, ekf = Mhe(cfg, R, B, H, drive[0][2], gate=math.inf), Ekf(cfg, R, B, H, drive[0][2], gate=math.inf)
     for i, (sums, _, z, _) in enumerate(drive):
@@ -137,9 +137,7 @@ def test_a_full_window_is_the_batch_least_squares():
     estimate is the batch least squares, solved here independently by SciPy over all poses and parameters
     with odometry.integrate, to the MHE's stopping tolerance (a gradient of 1e-3: steps of 1e-8 m, 1e-6)."""
     std = np.array([0.005, 0.005, 0.01])
-    cfg = EstimatorConfig(
-        type="mhe", horizon=10, encoder_std=0.0, estimate=SCALES, parameter_std=0.02, measurement_std=tuple(std)
-    )
+    cfg = MheConfig(horizon=10, encoder_std=0.0, estimate=SCALES, parameter_std=0.02, measurement_std=tuple(std))
     drive = _drive(9, np.array([1.0, 1.1, 1.0]), seed=6)
     x0 = drive[0][2]
     mhe = Mhe(cfg, R, B, H, x0, gate=math.inf)
@@ -172,7 +170,7 @@ def _rms(errors):
 def test_on_a_noisy_drive_it_beats_the_measurement_as_the_ekf_does():
     """A 60-sample drive with encoder noise and the default measurement noise: position error (RMS, after the
     first 10 samples) below the raw measurement's, and within 5% of the EKF's."""
-    cfg = EstimatorConfig(type="mhe", horizon=10, encoder_std=0.1)
+    cfg = MheConfig(horizon=10, encoder_std=0.1)
     drive = _drive(60, np.ones(3), seed=7, encoder_std=0.1)
     truth = np.array([d[3] for d in drive])
     raw = np.array([d[2] for d in drive]) - truth
@@ -185,7 +183,7 @@ def test_on_a_noisy_drive_it_beats_the_measurement_as_the_ekf_does():
 def test_it_learns_a_larger_right_wheel():
     """The three scales estimated, a robot whose right wheel is 10% larger, noisy pose and encoders: the right
     scale ends within 2% of 1.1 (the others near 1)."""
-    cfg = EstimatorConfig(type="mhe", horizon=10, encoder_std=0.1, estimate=SCALES)
+    cfg = MheConfig(horizon=10, encoder_std=0.1, estimate=SCALES)
     drive = _drive(150, np.array([1.0, 1.1, 1.0]), seed=8, encoder_std=0.1)
     mhe = Mhe(cfg, R, B, H, drive[0][2])
     _run(mhe, drive)
@@ -197,7 +195,7 @@ def test_it_learns_a_larger_right_wheel():
 def test_a_failed_solve_keeps_the_dead_reckoned_estimate_and_is_counted():
     """A solve that raises inside CasADi: the estimate is the previous one dead-reckoned, the failure is
     counted, and the next solve goes on from the window."""
-    cfg = EstimatorConfig(type="mhe", horizon=10)
+    cfg = MheConfig(horizon=10)
     drive = _drive(16, np.ones(3), seed=9)
     mhe = Mhe(cfg, R, B, H, drive[0][2])
     _run(mhe, drive[:12])
@@ -226,7 +224,7 @@ def test_samples_with_no_time_between_them_are_the_ekf_within_the_floor():
     (FLOOR times the measurement std, 5 micrometres here), so it agrees to a few micrometres; then, driving
     on, the two stay within a tenth of the measurement noise of each other (the MHE relinearises its window:
     on a moving robot it is not the EKF), without a failure."""
-    cfg = EstimatorConfig(type="mhe", horizon=10, encoder_std=0.1)
+    cfg = MheConfig(horizon=10, encoder_std=0.1)
     drive = _drive(20, np.ones(3), seed=10, encoder_std=0.1)
     mhe, ekf = Mhe(cfg, R, B, H, drive[0][2], gate=math.inf), Ekf(cfg, R, B, H, drive[0][2], gate=math.inf)
     rng = np.random.default_rng(11)
@@ -246,7 +244,7 @@ def test_scales_without_a_random_walk_are_one_set_for_the_window():
     """parameter_std = 0 (the scales do not walk): one set of scales for the window. The EKF's test of exact
     measurements of a robot with a 10% larger right wheel and a 5% wider track: the estimates converge to
     the truth (sL stays 1)."""
-    cfg = EstimatorConfig(type="mhe", measurement_std=(1e-4, 1e-4, 1e-4), estimate=SCALES, parameter_std=0.0)
+    cfg = MheConfig(measurement_std=(1e-4, 1e-4, 1e-4), estimate=SCALES, parameter_std=0.0)
     truth = np.array([1.0, 1.1, 1.05])
     mhe = drive_with_exact_measurements(Mhe(cfg, R, B, H, np.zeros(3)), truth, R, B, H)
     assert mhe.scales == pytest.approx(truth, abs=2e-3)
@@ -256,7 +254,7 @@ def test_scales_without_a_random_walk_are_one_set_for_the_window():
 def test_a_measurement_that_is_not_finite_is_not_fused():
     """A NaN measured pose: the sample is odometry alone (the dead-reckoned estimate), not a failure; the next
     measurements are fused as before."""
-    cfg = EstimatorConfig(type="mhe", horizon=10)
+    cfg = MheConfig(horizon=10)
     drive = _drive(14, np.ones(3), seed=12)
     mhe = Mhe(cfg, R, B, H, drive[0][2])
     _run(mhe, drive[:6])
@@ -274,7 +272,7 @@ def test_a_measurement_that_is_not_finite_is_not_fused():
 def test_increments_that_are_not_finite_fail_solves_without_raising():
     """A NaN wheel increment (a broken encoder): the solves whose window holds it fail and are counted, and
     nothing raises, also when that sample leaves the window into the arrival cost."""
-    cfg = EstimatorConfig(type="mhe", horizon=10)
+    cfg = MheConfig(horizon=10)
     drive = _drive(16, np.ones(3), seed=13)
     mhe = Mhe(cfg, R, B, H, drive[0][2])
     _run(mhe, drive[:3])
@@ -288,7 +286,7 @@ def test_increments_that_are_not_finite_fail_solves_without_raising():
 def test_the_slip_gate_keeps_a_spinning_wheel_out_of_the_scales():
     """Wheels that spin in place (encoders turn, the robot does not): the gate keeps the MHE's pose nearer the
     measurement and its scales nearer 1 than without it (here 28 mm and 0.50 off, against 37 mm and 0.73)."""
-    cfg = EstimatorConfig(type="mhe", horizon=5, estimate=("wheel_radius_left_scale", "wheel_radius_right_scale"))
+    cfg = MheConfig(horizon=5, estimate=("wheel_radius_left_scale", "wheel_radius_right_scale"))
     found = {}
     for gate in (None, math.inf):
         mhe = Mhe(cfg, R, B, H, np.zeros(3)) if gate is None else Mhe(cfg, R, B, H, np.zeros(3), gate=gate)

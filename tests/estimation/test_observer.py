@@ -82,10 +82,10 @@ def test_with_measured_computation_delay_it_plans_from_where_the_input_applies()
 def test_a_measurement_odometry_cannot_explain_moves_the_pose_not_the_scales():
     """Wheels that spin in place (slip: encoders turn, the robot does not): the gated EKF follows the
     measurement and leaves the scale estimates near where they were."""
-    from nlmpc_mj.config.schema import EstimatorConfig
+    from nlmpc_mj.config.schema import EkfConfig
     from nlmpc_mj.estimation.ekf import Ekf
 
-    cfg = EstimatorConfig(type="ekf", estimate=("wheel_radius_left_scale", "wheel_radius_right_scale"))
+    cfg = EkfConfig(estimate=("wheel_radius_left_scale", "wheel_radius_right_scale"))
     ekf = Ekf(cfg, 0.035, 0.15, 0.002, np.zeros(3))
     for _ in range(5):
         ekf.predict(np.array([[2.0, 2.0]]), np.array([100]))  # 7 cm of wheel travel per sample...
