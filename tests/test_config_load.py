@@ -211,6 +211,40 @@ def test_the_measured_bad_inputs_keep_their_messages(overrides, key, problem):
     assert info.value.problem.startswith(problem)
 
 
+EKF_HORIZON = (
+    MINIMAL
+    + """
+[estimator]
+type = "ekf"
+horizon = 5
+"""
+)
+
+
+def test_a_key_of_another_estimator_is_the_files_one_line_error_naming_the_type_and_the_valid_keys():
+    """The MHE's window given to the EKF, as a Samson gain given to the NLMPC."""
+    with pytest.raises(ConfigError) as info:
+        load_config("ekf.toml", text=EKF_HORIZON)
+    assert info.value.one_line() == (
+        "ekf.toml: estimator.horizon: needs estimator.type = 'mhe', not 'ekf'; valid keys: encoder_std, estimate, "
+        "initial_parameter_std, initial_std, measurement_std, parameter_std, process_std, type"
+    )
+
+
+def test_the_estimator_table_is_read_into_the_class_its_type_names():
+    from nlmpc_mj.config.schema import EkfConfig, EstimatorConfig, MheConfig
+
+    assert type(load_config("x.toml", text=MINIMAL).estimator) is EstimatorConfig
+    mhe = load_config("x.toml", ['estimator.type="mhe"', "estimator.horizon=3"], text=MINIMAL).estimator
+    assert type(mhe) is MheConfig and mhe.horizon == 3
+    # A --set of the type keeps the file's keys the new type has and drops the others (as for controller.type).
+    switched = load_config("x.toml", ['estimator.type="mhe"'], text=EKF_HORIZON).estimator
+    assert type(switched) is MheConfig and switched.horizon == 5
+    switched = load_config("x.toml", ['estimator.type="none"'], text=EKF_HORIZON).estimator
+    assert type(switched) is EstimatorConfig and not hasattr(switched, "horizon")
+    assert type(load_config("remedies/fig07_noise_delay_ekf").estimator) is EkfConfig
+
+
 def test_a_bad_set_names_the_set():
     with pytest.raises(ConfigError) as info:
         load_config("bad.toml", ["controller.dt"], text=MINIMAL)

@@ -76,6 +76,17 @@ def test_an_unknown_name_lists_the_valid_ones():
         CONTROLLERS.entry("mpc")
 
 
+def test_a_registry_without_a_group_has_shipped_names_only(tmp_path):
+    """As the estimators': no module:attr form in its errors, and a module:attr is not imported."""
+    (tmp_path / "stray_estimator.py").write_text("raise SystemExit('imported')\n")
+    registry: Registry = Registry("thing.type", None)
+    registry.register("one", lambda: 1, shipped=True)
+    assert registry.valid() == "one"
+    with pytest.raises(PluginError, match=r"^unknown type 'stray_estimator:make'; valid: one$"):
+        registry.resolve("stray_estimator:make", [str(tmp_path)])
+    assert "stray_estimator" not in sys.modules
+
+
 def test_a_name_is_registered_once_and_plain():
     registry: Registry = Registry("thing.type", "nlmpc_mj.tests_none")
     registry.register("a", len)

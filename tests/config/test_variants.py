@@ -11,7 +11,7 @@ from plugin_example import write_plugin
 from nlmpc_mj import ConfigError, load_config, with_values
 from nlmpc_mj.config.load import config_to_dict
 from nlmpc_mj.config.overrides import parse_override
-from nlmpc_mj.config.schema import AstolfiConfig, ControllerConfig, SamsonConfig
+from nlmpc_mj.config.schema import AstolfiConfig, ControllerConfig, EkfConfig, EstimatorConfig, MheConfig, SamsonConfig
 
 FIG07 = "paper/fig07_exponential"
 FEASIBLE = "mujoco/fig07_feasible"
@@ -33,6 +33,9 @@ def _values(overrides: list[str]) -> dict:
         (FIG07, ['reference={type="circle", radius=0.3}', "controller.prediction_horizon=12"]),
         (FIG07, ["plant.mismatch.push={time=2.0}", 'plant.type="mujoco"']),
         (FIG07, ['controller.type="linearised"']),  # its own qp_solver default, qrqp
+        (FIG07, ['estimator.type="mhe"', "estimator.horizon=5"]),
+        ("remedies/fig07_noise_delay_mhe", ['estimator.type="ekf"']),  # the file's horizon dropped
+        ("remedies/fig07_noise_delay_ekf", ['estimator.type="mhe"', "estimator.encoder_std=0.2"]),
     ],
 )
 def test_a_variant_is_what_the_file_with_the_same_values_loads_as(name, overrides):
@@ -54,6 +57,27 @@ def test_a_controller_switch_changes_the_options_class_and_keeps_the_shared_keys
     assert base.controller.weight_growth == 2.0 and isinstance(base.controller, ControllerConfig)  # not changed
 
 
+def test_an_estimator_switch_changes_the_options_class_and_keeps_the_shared_keys():
+    base = load_config(FIG07, ["estimator.encoder_std=0.3"])
+    assert type(base.estimator) is EstimatorConfig
+    mhe = with_values(base, {"estimator.type": "mhe", "estimator.horizon": 5})
+    assert type(mhe.estimator) is MheConfig and mhe.estimator.horizon == 5
+    assert mhe.estimator.encoder_std == 0.3  # given: kept
+    ekf = with_values(mhe, {"estimator.type": "ekf"})
+    assert type(ekf.estimator) is EkfConfig and not hasattr(ekf.estimator, "horizon")
+    assert ekf.estimator.encoder_std == 0.3
+    back = with_values(ekf, {"estimator.type": "mhe"})
+    assert back.estimator.horizon == 10  # the default again: the switch to the EKF dropped the 5
+
+
+def test_a_sweeps_controller_table_switches_the_estimator_over_the_base():
+    """As sensor_noise.toml's nlmpc_mhe: the controller's table sets the type over a base with another one."""
+    base = load_config("remedies/fig07_noise_delay_ekf")
+    trial = with_values(base, {"estimator.type": "mhe", "seed": 3}, source="sweep.toml: controllers.nlmpc_mhe")
+    assert trial.estimator == MheConfig() and trial.seed == 3
+    assert trial.controller == base.controller
+
+
 def test_the_robot_rate_bound_follows_a_new_dt():
     base = load_config(FEASIBLE)
     longer = with_values(base, {"controller.dt": 0.4})
@@ -70,6 +94,13 @@ def test_the_robot_rate_bound_follows_a_new_dt():
         ({"controller.prediction_horizon": 3}, "controller.prediction_horizon", "must be >= control_horizon (10)"),
         ({"controller.k1": 2.0}, "controller.k1", "needs controller.type = 'samson', not 'nlmpc'"),
         ({"controller.type": "samson", "controller.Q": 1.0}, "controller.Q", "not 'samson'"),
+        (
+            {"estimator.type": "ekf", "estimator.horizon": 5},
+            "estimator.horizon",
+            "needs estimator.type = 'mhe', not 'ekf'; valid keys: encoder_std, estimate,",
+        ),
+        ({"estimator.type": "kalman"}, "estimator.type", "unknown type 'kalman'; valid: none, ekf, mhe"),
+        ({"estimator.horizn": 5}, "estimator.horizn", "unknown key; valid keys: encoder_std, estimate"),
     ],
 )
 def test_a_bad_value_is_the_loaders_one_line_error_against_the_variant(values, key, problem):

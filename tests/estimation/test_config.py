@@ -22,6 +22,7 @@ BAD = [
     (["estimator.encoder_std=-0.1"], "estimator.encoder_std", "must be >= 0.0"),
     (["estimator.parameter_std=-1"], "estimator.parameter_std", "must be >= 0.0"),
     (['estimator.type="mhe"', "estimator.horizon=0"], "estimator.horizon", "must be >= 1"),
+    (['estimator.type="ekf"', "estimator.horizon=5"], "estimator.horizon", "needs estimator.type = 'mhe', not 'ekf'"),
     (["controller.delay_compensation=true"], "controller.delay_compensation", "needs controller.assumed_delay"),
     (
         ["controller.delay_compensation=true", "controller.assumed_delay=-0.05"],
