@@ -146,3 +146,20 @@ def test_a_plugins_params_are_rendered_from_its_params_or_its_signature(typed_pl
     assert "| `controller.params.flag` | boolean | `false` |  |  |" in text
     assert "Other keys are passed on unchecked (**kwargs)." in text
     assert text.startswith(reference.render())  # the plug-ins come after the committed page's sections
+
+
+def test_the_estimators_keys_appear_per_type():
+    """[estimator]: the shared keys once, then each type's own (the MHE's horizon under mhe only)."""
+    text = reference.render()
+    parts = {
+        title: body.split("\n## ", 1)[0]
+        for title, body in (chunk.split("\n", 1) for chunk in text.split("\n## `")[1:])
+        if title.startswith("[estimator]")
+    }
+    assert list(parts) == ["[estimator]`", '[estimator] with type = "ekf"`', '[estimator] with type = "mhe"`']
+    shared, ekf, mhe = parts.values()
+    assert "`estimator.measurement_std`" in shared and "`estimator.horizon`" not in shared
+    assert "| `" not in ekf  # the EKF adds no key
+    assert _rows(mhe) == [_row(text, "estimator.horizon")]
+    assert "| integer | `10` | >= 1 |" in _row(text, "estimator.horizon")
+    assert "a registered estimator name |" in _row(text, "estimator.type")  # no module:attr form
