@@ -9,7 +9,7 @@ from paths import ROOT
 
 from nlmpc_mj.config import docs as reference
 from nlmpc_mj.config.options import OPTION_CLASSES
-from nlmpc_mj.config.schema import ControllerConfig, ExperimentConfig
+from nlmpc_mj.config.schema import ESTIMATOR_CLASSES, ControllerConfig, ExperimentConfig
 
 DOCS = ROOT / "docs" / "config.md"
 
@@ -36,6 +36,11 @@ def _all_fields(cls: type, prefix: str = "") -> list[tuple[str, dataclasses.Fiel
         if key == "controller":  # one options class per controller: each field of each
             every = [(k, g, n) for c in OPTION_CLASSES for k, g, n in _all_fields(c, "controller.")]
             out += [e for e in every if "(see controller.type)" not in e[1].metadata["doc"]]  # a class's own name
+            continue
+        if key == "estimator":  # one options class per estimator: the table, and each field of each
+            out.append((key, f, True))
+            every = [e for c in ESTIMATOR_CLASSES for e in _all_fields(c, "estimator.")]
+            out += [e for e in every if "(see estimator.type)" not in e[1].metadata["doc"]]  # a class's own name
             continue
         args = typing.get_args(hints[f.name]) or (hints[f.name],)
         tables = [a for a in args if dataclasses.is_dataclass(a)]
@@ -141,3 +146,20 @@ def test_a_plugins_params_are_rendered_from_its_params_or_its_signature(typed_pl
     assert "| `controller.params.flag` | boolean | `false` |  |  |" in text
     assert "Other keys are passed on unchecked (**kwargs)." in text
     assert text.startswith(reference.render())  # the plug-ins come after the committed page's sections
+
+
+def test_the_estimators_keys_appear_per_type():
+    """[estimator]: the shared keys once, then each type's own (the MHE's horizon under mhe only)."""
+    text = reference.render()
+    parts = {
+        title: body.split("\n## ", 1)[0]
+        for title, body in (chunk.split("\n", 1) for chunk in text.split("\n## `")[1:])
+        if title.startswith("[estimator]")
+    }
+    assert list(parts) == ["[estimator]`", '[estimator] with type = "ekf"`', '[estimator] with type = "mhe"`']
+    shared, ekf, mhe = parts.values()
+    assert "`estimator.measurement_std`" in shared and "`estimator.horizon`" not in shared
+    assert "| `" not in ekf  # the EKF adds no key
+    assert _rows(mhe) == [_row(text, "estimator.horizon")]
+    assert "| integer | `10` | >= 1 |" in _row(text, "estimator.horizon")
+    assert "a registered estimator name |" in _row(text, "estimator.type")  # no module:attr form

@@ -6,7 +6,7 @@ import sys
 import pytest
 
 BAD = [
-    (['estimator.type="kalman"'], "estimator.type", "'kalman' is not valid; valid: none, ekf, mhe"),
+    (['estimator.type="kalman"'], "estimator.type", "unknown type 'kalman'; valid: none, ekf, mhe"),
     (['estimator.type="ekf"', 'estimator.estimate=["mass_scale"]'], "estimator.estimate", "no parameter 'mass_scale'"),
     (
         ['estimator.type="ekf"', 'estimator.estimate=["track_width_scale", "track_width_scale"]'],
@@ -22,6 +22,7 @@ BAD = [
     (["estimator.encoder_std=-0.1"], "estimator.encoder_std", "must be >= 0.0"),
     (["estimator.parameter_std=-1"], "estimator.parameter_std", "must be >= 0.0"),
     (['estimator.type="mhe"', "estimator.horizon=0"], "estimator.horizon", "must be >= 1"),
+    (['estimator.type="ekf"', "estimator.horizon=5"], "estimator.horizon", "needs estimator.type = 'mhe', not 'ekf'"),
     (["controller.delay_compensation=true"], "controller.delay_compensation", "needs controller.assumed_delay"),
     (
         ["controller.delay_compensation=true", "controller.assumed_delay=-0.05"],
