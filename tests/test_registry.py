@@ -65,6 +65,12 @@ def test_a_name_registered_with_its_own_options_class_is_read_into_it(tmp_path):
         assert build_controller(cfg)[1].gain == 3.0
         with pytest.raises(ConfigError, match=r"--set controller\.gain=-1\.0: must be > 0, got -1\.0"):
             load_config("s.toml", ["controller.gain=-1.0"], text=text)
+        # the one registration is all it takes for docs/config.md to list its key, with its constraint
+        from nlmpc_mj.config.docs import render
+
+        page = render()
+        row = next(line for line in page.splitlines() if "`controller.gain`" in line)
+        assert "A gain." in row and "> 0" in row and "1.0" in row
     finally:
         CONTROLLERS._entries.pop("still_for_test")
 
