@@ -19,7 +19,8 @@ from nlmpc_mj.loop import build_controller
 def fresh_modules():
     """Each test writes its own plug-in modules of the same names: import them anew (Python caches modules)."""
     yield
-    for name in ("gotogoal", "recorded", "otherctrl", "broken", "picky", "exiter", "fixed", "counted", "typed"):
+    names = ("gotogoal", "recorded", "otherctrl", "broken", "picky", "exiter", "fixed", "counted", "typed", "plain")
+    for name in names:
         sys.modules.pop(name, None)
 
 
@@ -368,3 +369,30 @@ def test_a_plugin_receives_its_checked_params_as_plain_keywords(tmp_path):
     built = build_controller(cfg)[1]
     assert built.received == {"k_rho": 2.0, "k_alpha": 3.0, "k_beta": -1.5}
     assert type(built.received["k_rho"]) is float
+
+
+def test_a_plugin_of_todays_contract_gets_its_params_as_toml_gives_them(tmp_path):
+    """Keywords checked from the signature reach the plug-in as plain TOML values (lists and dicts, numbers as
+    annotated), and an annotation the converter has no rule for (np.ndarray, dict[str, float]) is unchecked."""
+    (tmp_path / "plain.py").write_text(
+        "import numpy as np\n"
+        "class Plain:\n"
+        "    def __init__(self, config, reference, gains=(1.0, 2.0), weights: np.ndarray = None,\n"
+        "                 extra: dict[str, float] = None, k: float = 1.0):\n"
+        "        self.dt = config.controller.dt\n"
+        "        self.seen = {'gains': gains, 'weights': weights, 'extra': extra, 'k': k}\n"
+        "    def compute(self, t, state):\n"
+        "        return np.zeros(2), None\n"
+    )
+    text = (
+        '[controller]\ntype = "plain:Plain"\n[controller.params]\n'
+        "gains = [3.0, 4.0]\nweights = [1.0, 2.0]\nextra = {a = 2}\nk = 2\n"
+    )
+    (tmp_path / "plain.toml").write_text(text)
+    _, controller = load_and_build(tmp_path / "plain.toml")
+    seen = controller.seen
+    assert seen == {"gains": [3.0, 4.0], "weights": [1.0, 2.0], "extra": {"a": 2}, "k": 2.0}
+    assert type(seen["gains"]) is list and type(seen["extra"]) is dict and type(seen["k"]) is float
+    json.dumps(seen["extra"])  # a plain dict, as before params were checked
+    with pytest.raises(ConfigError, match=r'--set controller\.params\.k="x": expected a number'):
+        load_config(tmp_path / "plain.toml", ['controller.params.k="x"'])

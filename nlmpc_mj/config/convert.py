@@ -29,6 +29,7 @@ Fail = Callable[[str], NoReturn]
 
 
 def table(value: Any, key: str, source: str) -> dict[str, Any]:
+    """``value`` as a TOML table (a dict), or the ConfigError of ``key`` in ``source`` that it is not one."""
     if not isinstance(value, dict):
         raise ConfigError(source, key, f"expected a table, got {type(value).__name__}")
     return value
@@ -76,7 +77,38 @@ def _fields(cls: Any) -> tuple[dict[str, dataclasses.Field[Any]], dict[str, Any]
     return fields, hints
 
 
+def supported(hint: Any) -> bool:
+    """Whether :func:`convert` converts values of the type ``hint`` (a plug-in's annotation may be any type)."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        return all(supported(a) for a in args if a is not type(None))
+    if origin is Literal or hint in (Any, bool, int, float, str):
+        return True
+    if isinstance(hint, type) and dataclasses.is_dataclass(hint):
+        return True
+    if origin is list or (origin is tuple and len(args) == 2 and args[1] is Ellipsis):
+        return not args or supported(args[0])
+    if origin is tuple:
+        return all(a in (int, float) for a in args)
+    return False
+
+
 def convert(value: Any, hint: Any, meta: Mapping[str, Any], key: str, source: str) -> Any:
+    """A TOML value as the type ``hint``, checked against the field's metadata ``meta`` (its constraints).
+
+    Args:
+        value: What the file, a ``--set`` or a variant gives (TOML's types: numbers, strings, booleans,
+            lists, tables as dicts).
+        hint: The field's type (a dataclass is built from a table; Literal, bool, int, float, str, tuples
+            of numbers, lists; a union tries its members).
+        meta: The field's metadata (:func:`nlmpc_mj.config.schema.doc`).
+        key: The dotted key, for the error.
+        source: Where the value came from (a file, a ``--set``), for the error.
+
+    Raises:
+        ConfigError: the value is not of the type or breaks a constraint: one line naming ``source`` and ``key``.
+    """
+
     def fail(problem: str) -> NoReturn:
         raise ConfigError(source, key, problem)
 

@@ -23,7 +23,7 @@ import typing
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from nlmpc_mj.config.convert import convert, fields
+from nlmpc_mj.config.convert import convert, fields, supported
 from nlmpc_mj.config.options import Params, thaw
 from nlmpc_mj.errors import ConfigError
 
@@ -77,6 +77,8 @@ def params_schema(factory: Callable[..., Any]) -> ParamsSchema:
         if p.kind is p.VAR_POSITIONAL or (i < _SKIPPED and p.kind is not p.KEYWORD_ONLY):
             continue
         hint = hints.get(p.name, _hint_of(p.default))
+        if not supported(hint):  # an annotation the converter has no rule for (np.ndarray, dict[...]): unchecked
+            hint = Any
         if p.default is p.empty:
             default = dataclasses.field()
         elif isinstance(p.default, list | dict | set):  # a mutable default (the plug-in's own business)

@@ -42,7 +42,9 @@ def with_values(config: ExperimentConfig, values: Mapping[str, Any], source: str
     Args:
         config: A loaded config (:func:`~nlmpc_mj.config.load.load_config`, or a variant of one).
         values: Dotted keys and TOML-like values (numbers, strings, booleans, lists, tables as dicts), e.g.
-            ``{"plant.mismatch.track_width_scale": 1.1, "seed": 3, "controller.type": "samson"}``. A
+            ``{"plant.mismatch.track_width_scale": 1.1, "seed": 3, "controller.type": "samson"}``. A table
+            value replaces the table, as ``--set`` does (``{"plant.mismatch": {...}}``: the keys it does not give
+            are nominal again); a dotted key sets one member. A
             ``controller.type`` switches the controller's options class: the keys the config was given that the
             new type has are kept, the others dropped (unless they bind, e.g. a lateral_accel_max on a
             feedback law), and its defaults follow again (a feedback law's dt is the plant's step). An
@@ -98,7 +100,7 @@ def _apply(config: ExperimentConfig, values: Mapping[str, Any], origin: Origin) 
         plant_tree = table(tree["plant"], "plant", source)
         if "type" in plant_tree:
             check_plant_type(plant_tree["type"], source)
-        plant = _replaced(plant, plant_tree, "plant", source)
+        plant = _replaced(plant, plant_tree, "plant", source, _whole(values))
         if "timestep" not in plant_tree and "plant.timestep" not in config.provenance.given:
             plant = dataclasses.replace(plant, **default_timestep({"type": plant.type}))
         if "robot" in plant_tree:
@@ -107,7 +109,8 @@ def _apply(config: ExperimentConfig, values: Mapping[str, Any], origin: Origin) 
     if "estimator" in tree:
         changes["estimator"] = _estimator(config, tree["estimator"], origin)
     if "reference" in tree:
-        changes["reference"] = _reference(config, table(tree["reference"], "reference", source), source)
+        whole = "reference" in _whole(values)
+        changes["reference"] = _reference(config, table(tree["reference"], "reference", source), source, whole)
     controller, words = _controller(config, tree.get("controller", {}), plant, values, origin)
     cfg = dataclasses.replace(config, **changes, plant=plant, controller=controller)
     return finish(cfg, words, origin)
@@ -153,8 +156,14 @@ def _estimator(config: ExperimentConfig, new: Any, origin: Origin) -> Any:
     return estimator_options({**kept, **converted}, droppable, origin)
 
 
-def _replaced(obj: Any, tree: Mapping[str, Any], prefix: str, source: str) -> Any:
-    """``obj`` (a dataclass) with the tree's values converted and set; nested tables replaced member-wise."""
+def _whole(values: Mapping[str, Any]) -> frozenset[str]:
+    """The keys ``values`` gives a whole table for (``"plant.mismatch": {...}``): replaced, as ``--set`` does."""
+    return frozenset(k for k, v in values.items() if isinstance(v, Mapping))
+
+
+def _replaced(obj: Any, tree: Mapping[str, Any], prefix: str, source: str, whole: frozenset[str] = frozenset()) -> Any:
+    """``obj`` (a dataclass) with the tree's values converted and set: a nested table member by member where
+    dotted keys set its members, built anew from its defaults where ``whole`` names it (a table value)."""
     known, hints = fields(type(obj))
     changes = {}
     for key, value in tree.items():
@@ -163,8 +172,8 @@ def _replaced(obj: Any, tree: Mapping[str, Any], prefix: str, source: str) -> An
             raise ConfigError(source, where, f"unknown key; valid keys: {', '.join(sorted(known))}")
         current = getattr(obj, key)
         nested = _dataclass_of(hints[key])
-        if nested is not None and isinstance(value, dict) and dataclasses.is_dataclass(current):
-            changes[key] = _replaced(current, value, where, source)
+        if nested is not None and isinstance(value, dict) and dataclasses.is_dataclass(current) and where not in whole:
+            changes[key] = _replaced(current, value, where, source, whole)
         elif nested is not None and isinstance(value, dict):
             changes[key] = build(nested, value, where, source)
         else:
@@ -172,11 +181,12 @@ def _replaced(obj: Any, tree: Mapping[str, Any], prefix: str, source: str) -> An
     return dataclasses.replace(obj, **changes)
 
 
-def _reference(config: ExperimentConfig, tree: Mapping[str, Any], source: str) -> Any:
-    """The reference with the tree's values; a new type is a new reference of the keys given for it."""
+def _reference(config: ExperimentConfig, tree: Mapping[str, Any], source: str, whole: bool = False) -> Any:
+    """The reference with the tree's values; a new type, or the whole table given, is a new reference of the
+    keys given for it."""
     old = config.reference
     kind = tree.get("type", old.type)
-    if kind == old.type:
+    if kind == old.type and not whole:
         return _replaced(old, tree, "reference", source)
     if not isinstance(kind, str) or kind not in REFERENCE_TYPES:
         raise ConfigError(source, "reference.type", f"unknown type {kind!r}; valid: {', '.join(REFERENCE_TYPES)}")

@@ -15,7 +15,9 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from nlmpc_mj.config.options import thaw
 from nlmpc_mj.config.origin import Origin
+from nlmpc_mj.config.plugins import params_schema
 from nlmpc_mj.config.schema import (
     AstolfiConfig,
     ControllerConfig,
@@ -126,6 +128,8 @@ def make_controller(cfg: ExperimentConfig, reference: Reference) -> Controller:
         raise origin.error("controller.type", str(exc)) from None
     params = ctrl.params if isinstance(ctrl, PluginConfig) else {}
     key = "controller.params" if params else "controller.type"
+    if params and not params_schema(factory).declared:
+        params = thaw(params)  # today's contract: the keywords as TOML gives them (lists, dicts), not frozen
     try:
         built = factory(cfg, reference, **params)
     except TypeError as exc:  # e.g. a keyword its signature hides behind **kwargs: the callable's own message

@@ -36,6 +36,10 @@ def _values(overrides: list[str]) -> dict:
         (FIG07, ['estimator.type="mhe"', "estimator.horizon=5"]),
         ("remedies/fig07_noise_delay_mhe", ['estimator.type="ekf"']),  # the file's horizon dropped
         ("remedies/fig07_noise_delay_ekf", ['estimator.type="mhe"', "estimator.encoder_std=0.2"]),
+        # a whole table replaces the file's, as --set does: the file's other mismatch keys go back to nominal
+        ("remedies/fig07_noise_delay_ekf", ["plant.mismatch={measurement_delay=0.05}"]),
+        ("remedies/fig07_noise_delay_ekf", ["plant.mismatch.measurement_delay=0.05"]),  # one key: the rest kept
+        (FIG07, ['reference={type="setpoint", pose=[0.1, 0.0, 0.0]}']),
     ],
 )
 def test_a_variant_is_what_the_file_with_the_same_values_loads_as(name, overrides):
