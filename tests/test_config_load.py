@@ -348,3 +348,11 @@ def test_field_metadata_keeps_the_doc_and_the_hints():
     meta = {f.name: f.metadata for f in dataclasses.fields(ControllerConfig)}
     assert meta["dt"]["doc"].startswith("Sample time in [s]") and meta["dt"]["positive"]
     assert meta["du_max"]["words"] == ("robot",) and meta["Q"]["matrix"] == 3
+
+
+@pytest.mark.parametrize(("old", "new", "law"), [("samson_k1", "k1", "samson"), ("astolfi_p3", "p3", "astolfi")])
+def test_a_feedback_gains_old_name_says_its_new_one(old, new, law):
+    with pytest.raises(ConfigError) as info:
+        load_config("paper/fig03_samson", [f"controller.{old}=2.0"])
+    assert info.value.key == f"controller.{old}" or f"controller.{old}" in str(info.value)
+    assert f"now {new!r} with type = {law!r}" in info.value.problem

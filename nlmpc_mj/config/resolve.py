@@ -33,6 +33,14 @@ from nlmpc_mj.registry import PluginError, is_plugin
 
 DEFAULT_DT = 0.2
 """controller.dt in [s] of every controller but the feedback laws (which sample at the plant's step)."""
+RENAMED_KEYS = {
+    "samson_k1": ("k1", "samson"),
+    "samson_k2": ("k2", "samson"),
+    "astolfi_k": ("k", "astolfi"),
+    "astolfi_p2": ("p2", "astolfi"),
+    "astolfi_p3": ("p3", "astolfi"),
+}
+"""[controller] keys of older files and their names now (Samson's and Astolfi's gains, in their own classes)."""
 
 
 def controller_class(name: Any, source: str) -> type[ControllerOptions]:
@@ -69,7 +77,11 @@ def convert_controller(raw: Mapping[str, Any], source: str) -> tuple[dict[str, A
     for name, value in raw.items():
         owner = cls if name in own else next((c for c in OPTION_CLASSES if name in fields(c)[0]), None)
         if owner is None:
-            raise ConfigError(source, f"controller.{name}", f"unknown key; valid keys: {', '.join(sorted(own))}")
+            new_name, law = RENAMED_KEYS.get(name, ("", ""))
+            renamed = f"now {new_name!r} with type = {law!r}; " if new_name else ""
+            raise ConfigError(
+                source, f"controller.{name}", f"unknown key; {renamed}valid keys: {', '.join(sorted(own))}"
+            )
         known, hints = fields(owner)
         meta = known[name].metadata
         converted = convert(value, hints[name], meta, f"controller.{name}", source)
