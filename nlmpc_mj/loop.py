@@ -215,10 +215,13 @@ class SampleHold:
         """
         plant = self.plant
         start = time.perf_counter()
-        stepped = plant.advance(lag) if lag else np.empty((0, 3))
+        stepped = plant.advance(lag) if lag else None
         if plant.failure is None:
             plant.apply(command)
-            stepped = np.concatenate([stepped, plant.advance(self.every - lag)])
+            held = plant.advance(self.every - lag)
+            stepped = held if stepped is None else np.concatenate([stepped, held])  # no copy without a delay
+        elif stepped is None:
+            stepped = np.empty((0, 3))
         self.physics_time += time.perf_counter() - start
         step_times = self.time(k) + self.h * np.arange(1, len(stepped) + 1)
         self.logger.interval(step_times, stepped, plant)

@@ -182,7 +182,7 @@ def _load(point: importlib.metadata.EntryPoint) -> Callable[..., Any]:
     try:
         return typing.cast(Callable[..., Any], point.load())
     except Exception as exc:
-        raise PluginError(f"entry point {point.name} = {point.value!r} does not load: {_one_line(exc)}") from None
+        raise PluginError(f"entry point {point.name} = {point.value!r} does not load: {one_line(exc)}") from None
 
 
 def load_attr(spec: str, search: Iterable[str] = ()) -> Callable[..., Any]:
@@ -222,10 +222,10 @@ def _import(module_name: str, search: list[str]) -> Any:
         raise
     except BaseException as exc:  # the user's module: any error it raises while importing, sys.exit too
         where = f" (searched first: {', '.join(search)})" if search and isinstance(exc, ModuleNotFoundError) else ""
-        raise PluginError(f"module {module_name!r} does not import: {_one_line(exc)}{where}") from None
+        raise PluginError(f"module {module_name!r} does not import: {one_line(exc)}{where}") from None
 
 
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
     """An exception as one line: its type and the first line of its message."""
     text = str(exc).strip().splitlines()
     return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__

@@ -276,7 +276,8 @@ def rest_data(path: str | Path) -> tuple[mujoco.MjModel, mujoco.MjData]:
     home = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
     if home >= 0:
         mujoco.mj_resetDataKeyframe(model, data, home)
-    data.qpos[:3] = [0.0, 0.0, model.geom_size[model.geom(CONTACT_GEOMS[0]).id, 0]]
+    radius = np.mean([model.geom_size[model.geom(name).id, 0] for name in CONTACT_GEOMS[:2]])  # as the plant
+    data.qpos[:3] = [0.0, 0.0, radius]
     data.qpos[3:7] = [1.0, 0.0, 0.0, 0.0]
     mujoco.mj_kinematics(model, data)
     return model, data

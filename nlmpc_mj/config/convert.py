@@ -40,10 +40,8 @@ def build(cls: type[T], raw: dict[str, Any], prefix: str, source: str, **resolve
     return cls(**values(cls, raw, prefix, source), **resolved)
 
 
-def values(
-    cls: type, raw: dict[str, Any], prefix: str, source: str, words: dict[str, str] | None = None
-) -> dict[str, Any]:
-    """A table's values converted to the types of ``cls``; a ``words`` option goes into ``words`` instead."""
+def values(cls: type, raw: dict[str, Any], prefix: str, source: str) -> dict[str, Any]:
+    """A table's values converted to the types of ``cls`` (the keys under ``prefix``, errors against ``source``)."""
     fields_, hints = fields(cls)
     unknown = sorted(set(raw) - set(fields_))
     if unknown:
@@ -52,12 +50,7 @@ def values(
     values = {}
     for name, value in raw.items():
         key = f"{prefix}.{name}" if prefix else name
-        meta = fields_[name].metadata
-        converted = convert(value, hints[name], meta, key, source)
-        if words is not None and isinstance(converted, str) and converted in meta.get("words", ()):
-            words[name] = converted
-        else:
-            values[name] = converted
+        values[name] = convert(value, hints[name], fields_[name].metadata, key, source)
     return values
 
 

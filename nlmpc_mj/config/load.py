@@ -16,7 +16,6 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from nlmpc_mj.config.checks import MAX_PLANT_STEPS
 from nlmpc_mj.config.convert import build, fields, table
 from nlmpc_mj.config.origin import Origin
 from nlmpc_mj.config.overrides import apply_override
@@ -35,7 +34,6 @@ from nlmpc_mj.config.toml import find_experiment, read_toml
 from nlmpc_mj.errors import ConfigError
 
 __all__ = [
-    "MAX_PLANT_STEPS",
     "apply_override",
     "config_from_dict",
     "config_to_dict",

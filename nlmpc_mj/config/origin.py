@@ -137,6 +137,6 @@ def dotted_keys(raw: Mapping[str, Any], prefix: str = "") -> list[str]:
     for k, v in raw.items():
         key = f"{prefix}{k}"
         out.append(key)
-        if isinstance(v, dict):
+        if isinstance(v, Mapping):
             out += dotted_keys(v, key + ".")
     return out

@@ -16,7 +16,7 @@ from typing import Any
 from nlmpc_mj.config.convert import build, convert, fields, table
 from nlmpc_mj.config.load import config_to_dict
 from nlmpc_mj.config.options import Params, thaw
-from nlmpc_mj.config.origin import Origin, Setter
+from nlmpc_mj.config.origin import Origin, Setter, dotted_keys
 from nlmpc_mj.config.overrides import set_dotted
 from nlmpc_mj.config.resolve import (
     check_plant_type,
@@ -65,7 +65,7 @@ def with_values(config: ExperimentConfig, values: Mapping[str, Any], source: str
     """
     prov = config.provenance
     if not prov.given:  # built in Python, not loaded: every value it holds was chosen
-        prov = dataclasses.replace(prov, given=frozenset(_dotted(config_to_dict(config))))
+        prov = dataclasses.replace(prov, given=frozenset(dotted_keys(config_to_dict(config))))
         config = dataclasses.replace(config, provenance=prov)
     layer = max((setter.layer for setter in prov.setters), default=0) + 1
     setters = [Setter(key, source, None, layer) for key in values]
@@ -74,7 +74,7 @@ def with_values(config: ExperimentConfig, values: Mapping[str, Any], source: str
         parts = key.split(".")
         given.update(".".join(parts[: i + 1]) for i in range(len(parts)))
         if isinstance(values[key], Mapping):
-            given.update(f"{key}.{member}" for member in _dotted(values[key]))
+            given.update(f"{key}.{member}" for member in dotted_keys(values[key]))
     origin = Origin(dataclasses.replace(prov, given=frozenset(given), setters=(*prov.setters, *setters)))
     try:
         return _apply(config, values, origin)
@@ -199,12 +199,3 @@ def _dataclass_of(hint: Any) -> type | None:
         if isinstance(member, type) and dataclasses.is_dataclass(member):
             return member
     return None
-
-
-def _dotted(raw: Mapping[str, Any], prefix: str = "") -> list[str]:
-    out = []
-    for k, v in raw.items():
-        out.append(prefix + k)
-        if isinstance(v, Mapping):
-            out += _dotted(v, prefix + k + ".")
-    return out

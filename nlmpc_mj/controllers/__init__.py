@@ -30,7 +30,7 @@ from nlmpc_mj.config.schema import (
 from nlmpc_mj.controllers.base import Controller, SolveRecord
 from nlmpc_mj.errors import ConfigError
 from nlmpc_mj.references import Reference, Setpoint
-from nlmpc_mj.registry import PluginError, Registry
+from nlmpc_mj.registry import PluginError, Registry, one_line
 
 O = TypeVar("O", bound=ControllerOptions)
 
@@ -40,7 +40,6 @@ __all__ = [
     "Controller",
     "ControllerFactory",
     "SolveRecord",
-    "check_controller",
     "make_controller",
     "options",
 ]
@@ -122,42 +121,27 @@ def make_controller(cfg: ExperimentConfig, reference: Reference) -> Controller:
     if not isinstance(ctrl, PluginConfig) and CONTROLLERS.entry(ctrl.type).shipped:
         return CONTROLLERS.resolve(ctrl.type)(cfg, reference)
     origin = Origin(cfg.provenance)
+    search = ctrl.plugin_path if isinstance(ctrl, PluginConfig) else ()
     try:
-        factory = CONTROLLERS.resolve(ctrl.type, ctrl.plugin_path if isinstance(ctrl, PluginConfig) else ())
+        factory = CONTROLLERS.resolve(ctrl.type, search)
     except PluginError as exc:
         raise origin.error("controller.type", str(exc)) from None
     params = ctrl.params if isinstance(ctrl, PluginConfig) else {}
     key = "controller.params" if params else "controller.type"
-    if params and not params_schema(factory).declared:
+    # the callable the loader checked the params against (an entry point's object, not its lazy factory)
+    if params and not params_schema(CONTROLLERS.target(ctrl.type, search)).declared:
         params = thaw(params)  # today's contract: the keywords as TOML gives them (lists, dicts), not frozen
     try:
         built = factory(cfg, reference, **params)
     except TypeError as exc:  # e.g. a keyword its signature hides behind **kwargs: the callable's own message
-        raise origin.error(key, f"{ctrl.type}(config, reference, **params): {_one_line(exc)}") from None
+        raise origin.error(key, f"{ctrl.type}(config, reference, **params): {one_line(exc)}") from None
     except KeyboardInterrupt:
         raise
     except BaseException as exc:  # the user's constructor rejected this config (a value of its params, most often)
-        raise origin.error(key, f"{ctrl.type}(config, reference, **params) raised {_one_line(exc)}") from None
+        raise origin.error(key, f"{ctrl.type}(config, reference, **params) raised {one_line(exc)}") from None
     problem = _contract_problem(built, ctrl.type, ctrl.dt)
     if problem is not None:
         raise origin.error(*problem)
-    return typing.cast(Controller, built)
-
-
-def _one_line(exc: BaseException) -> str:
-    lines = str(exc).strip().splitlines()
-    return f"{type(exc).__name__}: {lines[0]}" if lines else type(exc).__name__
-
-
-def check_controller(built: Any, name: str, dt: float) -> Controller:
-    """``built`` if it keeps the controller contract (a ``dt`` equal to the config's, a callable ``compute``).
-
-    Raises:
-        PluginError: naming what is missing.
-    """
-    problem = _contract_problem(built, name, dt)
-    if problem is not None:
-        raise PluginError(problem[1])
     return typing.cast(Controller, built)
 
 

@@ -34,6 +34,7 @@ search, for every value searched: comparisons between them are paired.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from collections.abc import Mapping
@@ -43,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from nlmpc_mj.config.convert import table as _table
 from nlmpc_mj.config.convert import values as converted
 from nlmpc_mj.config.experiments import resolve_experiment
 from nlmpc_mj.config.load import load_config, read_toml
@@ -75,8 +77,6 @@ DEFAULT_INITIAL_INPUT_STD = (0.0, 0.0)
 """Replicates' default perturbation std of u(k) before the first sample [m/s, rad/s]: none."""
 DEFAULT_PASS_RATE = 0.9
 """Fraction of a margin evaluation's replicates that must pass for the value to pass."""
-_OWN = ("name", "description", "base", "seed", "replicates")
-"""The top-level keys of a sweep file that are values, not tables."""
 
 
 @dataclass(frozen=True)
@@ -252,7 +252,8 @@ def load_sweep(path: str | Path) -> Sweep:
     if not base.exists() and (path.parent / raw["base"]).exists():
         base = path.parent / raw["base"]
     base_config = load_config(base)  # the base must itself be valid
-    own = SweepKeys(**converted(SweepKeys, {k: v for k, v in raw.items() if k in _OWN}, "", source))
+    values = {k: v for k, v in raw.items() if k in {f.name for f in dataclasses.fields(SweepKeys)}}
+    own = SweepKeys(**converted(SweepKeys, values, "", source))
     seed, replicates = own.seed, own.replicates
     replicate = _replicate(raw, replicates, source)
     common = _table(raw.get("set", {}), "set", source)
@@ -447,12 +448,6 @@ def _with_initial_condition(sweep: Sweep) -> Sweep:
     """Record the base's initial state and input after [set], which replicates perturb."""
     assert sweep.config is not None
     return replace(sweep, initial_state=sweep.config.initial_state, initial_input=sweep.config.initial_input)
-
-
-def _table(value: Any, key: str, source: str) -> dict[str, Any]:
-    if not isinstance(value, dict):
-        raise ConfigError(source, key, f"expected a table, got {type(value).__name__}")
-    return value
 
 
 def _grid(raw: dict[str, Any], source: str) -> dict[str, list[Any]]:
