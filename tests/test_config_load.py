@@ -354,5 +354,5 @@ def test_field_metadata_keeps_the_doc_and_the_hints():
 def test_a_feedback_gains_old_name_says_its_new_one(old, new, law):
     with pytest.raises(ConfigError) as info:
         load_config("paper/fig03_samson", [f"controller.{old}=2.0"])
-    assert info.value.key == f"controller.{old}" or f"controller.{old}" in str(info.value)
+    assert info.value.key == f"controller.{old}"
     assert f"now {new!r} with type = {law!r}" in info.value.problem

@@ -393,6 +393,5 @@ def test_a_plugin_of_todays_contract_gets_its_params_as_toml_gives_them(tmp_path
     seen = controller.seen
     assert seen == {"gains": [3.0, 4.0], "weights": [1.0, 2.0], "extra": {"a": 2}, "k": 2.0}
     assert type(seen["gains"]) is list and type(seen["extra"]) is dict and type(seen["k"]) is float
-    json.dumps(seen["extra"])  # a plain dict, as before params were checked
     with pytest.raises(ConfigError, match=r'--set controller\.params\.k="x": expected a number'):
         load_config(tmp_path / "plain.toml", ['controller.params.k="x"'])

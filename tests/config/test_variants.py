@@ -136,7 +136,8 @@ def test_a_plugin_config_crosses_into_a_process_that_cannot_import_the_plugin(tm
         "import pickle, sys\n"
         f"cfg = pickle.loads(open({str(blob)!r}, 'rb').read())\n"
         "assert 'gotogoal' not in sys.modules\n"
-        "print(sorted(cfg.controller.params.items()), cfg.seed, hash(cfg) == hash(cfg))\n"
+        f"again = pickle.loads(open({str(blob)!r}, 'rb').read())\n"
+        "print(sorted(cfg.controller.params.items()), cfg.seed, again is not cfg and hash(cfg) == hash(again))\n"
         "from nlmpc_mj.loop import run_experiment\n"
         "print(run_experiment(cfg).metrics['status'])\n"
     )

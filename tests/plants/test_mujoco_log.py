@@ -81,7 +81,7 @@ def test_an_absurd_push_gives_one_warning_line_counts_in_metrics_and_no_log_file
     printed = [line.removeprefix("WARNING: ") for line in output if line.startswith("WARNING: ")]
     keys = [mujoco_log.message_key(line) for line in printed]
     # Every message MuJoCo printed that has no counter is counted as often as it was printed ...
-    assert Counter(k for k in keys if k is not None and k in messages) == Counter(messages)
+    assert Counter(k for k in keys if k is not None) == Counter(messages)
     # ... and mjData.warning's kinds: MuJoCo prints the first of each, the counters hold them all.
     first = [line for line, key in zip(printed, keys, strict=True) if key is None]
     assert len(first) == len(counted)
@@ -106,9 +106,11 @@ def test_a_sweeps_workers_keep_mujocos_warnings_off_its_stderr(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     assert "0 of 2 trials passed" in proc.stdout
-    assert "WARNING" not in proc.stderr and MESSAGE not in proc.stderr
+    assert "WARNING" not in proc.stderr
     # One line for the whole sweep, its total the sum of the per-trial counts in results.csv.
     rows = list(csv.DictReader((tmp_path / "out" / "results.csv").open()))
+    counted = {kind for r in rows for kind in json.loads(r["physics_warning_counts"])}
+    assert counted and not any(kind in proc.stderr for kind in counted if not kind.startswith("mjWARN_"))
     total = sum(int(r["physics_warning_total"]) for r in rows)
     assert total > 0 and all(int(r["physics_warning_total"]) > 0 for r in rows)
     assert all(sum(json.loads(r["physics_warning_counts"]).values()) == int(r["physics_warning_total"]) for r in rows)
