@@ -69,6 +69,8 @@ TOP_KEYS = {
     "margin",
     "replicates",
     "replicate",
+    "requirements",
+    "search",
 }
 DEFAULT_INITIAL_STATE_STD = (0.01, 0.01, 0.02)
 """Replicates' default initial-pose perturbation std [m, m, rad]: 1 cm and about 1 degree, the order of a
@@ -190,6 +192,9 @@ class Sweep:
     margin_pass_rate: float = DEFAULT_PASS_RATE
     config: ExperimentConfig | None = None
     """The base config with [set] applied, which every trial's config varies (:func:`trial_config`)."""
+    search: dict[str, Any] = field(default_factory=dict)
+    """The [search] table as the file gives it: the box that ``nlmpc-mj falsify`` searches
+    (:mod:`nlmpc_mj.falsification`, which validates it); empty for a sweep without one."""
 
 
 @dataclass(frozen=True)
@@ -267,8 +272,9 @@ def load_sweep(path: str | Path) -> Sweep:
     common, controllers, grid = _with_sweep_folder(common, controllers, grid, path.parent)
     mc_raw = _table(raw.get("montecarlo", {}), "montecarlo", source)
     trials, dists = montecarlo_table(mc_raw, source)
-    if not grid and not dists and "margin" not in raw:
-        raise ConfigError(source, "grid", "a sweep needs a non-empty [grid], [montecarlo] or [margin]")
+    search = _table(raw.get("search", {}), "search", source)
+    if not grid and not dists and "margin" not in raw and not search:
+        raise ConfigError(source, "grid", "a sweep needs a non-empty [grid], [montecarlo], [margin] or [search]")
     criterion = _criterion(_table(raw.get("pass", {}), "pass", source), source)
     margin_raw = dict(_table(raw.get("margin", {}), "margin", source))
     settings = {"pass_rate": margin_raw.pop("pass_rate")} if "pass_rate" in margin_raw else {}
@@ -289,6 +295,7 @@ def load_sweep(path: str | Path) -> Sweep:
         replicates=replicates,
         replicate=replicate,
         margin_pass_rate=pass_rate,
+        search=search,
     )
     common, tables = _spread(sweep, base_config)
     sweep = replace(sweep, config=_common_config(replace(sweep, common=common), base_config), controllers=tables)
