@@ -6,6 +6,7 @@ import time
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -18,6 +19,8 @@ from nlmpc_mj.loggers import Logger, NullLogger
 from nlmpc_mj.metrics import compute_metrics, estimation_metrics, run_warnings
 from nlmpc_mj.plants import Plant, make_plant
 from nlmpc_mj.references import Reference, make_reference
+from nlmpc_mj.requirements.signals import available, run_signals
+from nlmpc_mj.requirements.verdict import evaluate
 from nlmpc_mj.result import ControlTrace, Metrics, Result
 
 
@@ -167,8 +170,28 @@ def simulate(
         }
         if observer is not None:
             metrics["estimation"] = estimation_metrics(control, observer.failures)
+        if cfg.requirements:
+            metrics["requirements"] = run_requirements(cfg, plant, control, all_poses, refs, hold.every)  # type: ignore[typeddict-item]
         logger.end(metrics)
     return Result(cfg, metrics, control, all_times, all_poses, refs, trace)
+
+
+def run_requirements(
+    cfg: ExperimentConfig, plant: Plant, control: ControlTrace, poses: np.ndarray, refs: np.ndarray, every: int
+) -> dict[str, dict[str, Any]]:
+    """The config's requirements evaluated on the run's signals (metrics.json's ``requirements``)."""
+    steps = getattr(plant, "step_signals", None)  # the MuJoCo plant's own signals; a plug-in plant may lack them
+    samples = run_signals(
+        cfg.duration,
+        cfg.control_dt,
+        every,
+        poses,
+        refs,
+        np.array(control.command).reshape(-1, 2),
+        steps() if steps is not None else None,
+    )
+    known = tuple(s.name for s in available(cfg.plant.type))
+    return evaluate(dict(cfg.requirements), known, cfg.control_dt, samples)
 
 
 class SampleHold:

@@ -326,6 +326,13 @@ METRICS: tuple[Metric, ...] = (
         "controller was given was from the truth (the paragraph after this table)",
         "loop",
     ),
+    Metric(
+        "requirements",
+        "with `[requirements]`: per name, `robustness` (the formula's robustness degree at t = 0, in the unit of "
+        "its predicates' signals) and `satisfied` (robustness >= 0) ([requirements.md](requirements.md)); "
+        "results.csv: `robustness.<name>` per requirement",
+        "loop",
+    ),
     Metric("config", "the fully resolved config, every default filled in: loading it again gives the same run", "loop"),
 )
 """metrics.json's entries (``provenance`` aside, which the writer adds), in the order of their results.csv

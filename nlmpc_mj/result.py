@@ -77,6 +77,18 @@ class EstimationMetrics(TypedDict):
     estimator_failures: int
 
 
+class RequirementResult(TypedDict):
+    """One requirement's entry in metrics.json's ``requirements`` (:mod:`nlmpc_mj.requirements`).
+
+    Attributes:
+        robustness: The formula's robustness degree at t = 0, in the unit of its predicates' signals.
+        satisfied: robustness >= 0.
+    """
+
+    robustness: float
+    satisfied: bool
+
+
 class Metrics(RunMetrics, PlantMetrics):
     """metrics.json: the run's metrics (:class:`RunMetrics`), the plant's own (:class:`PlantMetrics`, those the
     plant measures) and the closed loop's: the entries of :data:`nlmpc_mj.metrics.METRICS` whose source is "loop",
@@ -90,6 +102,7 @@ class Metrics(RunMetrics, PlantMetrics):
     warnings: Warnings
     config: dict[str, Any]
     estimation: NotRequired[EstimationMetrics]
+    requirements: NotRequired[dict[str, RequirementResult]]
 
 
 @dataclass

@@ -31,7 +31,7 @@ def test_a_kinematic_runs_metrics_json_has_the_listed_entries_and_its_cells():
     cfg = load_config("paper/fig04_astolfi", ["duration=1.0"])
     metrics = run_experiment(cfg).metrics
     own = set(metrics) - names("plant")
-    assert own == names("run") | names("loop") - {"estimation"}  # no estimator
+    assert own == names("run") | names("loop") - {"estimation", "requirements"}  # no estimator, no requirements
     assert set(metrics) & names("plant") == {"robot"}  # the kinematic plant measures nothing else
     cells = csv_cells(metrics)
     assert list(cells) == list(CSV_COLUMNS)

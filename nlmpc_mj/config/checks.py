@@ -30,6 +30,7 @@ from nlmpc_mj.config.schema import (
 __all__ = ["CHECKS", "EARLY_CHECKS", "MAX_PLANT_STEPS", "run_checks"]
 
 _NAME = re.compile(r"[A-Za-z0-9_-][A-Za-z0-9_.-]*")
+_REQUIREMENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 MAX_PLANT_STEPS = 1e8
 """Largest number of plant steps a run may take."""
 Check = Callable[[ExperimentConfig, Origin], None]
@@ -222,6 +223,39 @@ def _check_reference(cfg: ExperimentConfig, origin: Origin) -> None:
             raise origin.blame(problems)
 
 
+def _check_requirements(cfg: ExperimentConfig, origin: Origin) -> None:
+    """Each requirement a formula that parses, over the plant's signals, read within the run."""
+    from nlmpc_mj.requirements.signals import available
+    from nlmpc_mj.requirements.stl import FormulaError, monitor
+    from nlmpc_mj.requirements.verdict import PASS
+
+    known = tuple(s.name for s in available(cfg.plant.type))
+    for name, formula in cfg.requirements.items():
+        key = f"requirements.{name}"
+        if not _REQUIREMENT.fullmatch(name):
+            raise origin.error(key, "a requirement's name must be letters, digits and '_', not starting with a digit")
+        if name == PASS:
+            raise origin.error(key, f"{PASS!r} is the name of a sweep's [pass] rule; choose another name")
+        if not isinstance(formula, str) or not formula.strip():
+            raise origin.error(key, f"expected an STL formula (a string), got {formula!r}")
+        try:
+            parsed = monitor(formula, known, cfg.controller.dt)
+        except FormulaError as exc:
+            problem = str(exc)
+            if "unknown signal" in problem and cfg.plant.type != "mujoco":
+                problem += " (u_achieved, w_achieved, tilt and wheel_slip need plant.type = 'mujoco')"
+            raise origin.error(key, problem) from None
+        if parsed.horizon > cfg.duration * (1 + 1e-9):
+            raise origin.blame(
+                {
+                    key: f"reads the signals to t = {parsed.horizon:g} s, past the run's end "
+                    f"(duration = {cfg.duration:g} s)",
+                    "duration": f"must be >= {parsed.horizon:g} s, how far {key} reads the signals, "
+                    f"got {cfg.duration:g}",
+                }
+            )
+
+
 def _check_estimator(cfg: ExperimentConfig, origin: Origin) -> None:
     """Estimated parameters the model has, once each, with an estimator and a controller that adapts."""
     est = cfg.estimator
@@ -280,6 +314,7 @@ CHECKS: tuple[Check, ...] = (
     _check_reference,
     _check_estimator,
     _check_delay_compensation,
+    _check_requirements,
 )
 """Cross-field checks after the robot limits resolve."""
 

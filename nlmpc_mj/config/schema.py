@@ -329,6 +329,14 @@ class ExperimentConfig:
         default_factory=EstimatorConfig,
         metadata=doc("The estimator; its type chooses its options class (EstimatorConfig, EkfConfig, MheConfig)."),
     )
+    requirements: Params = field(
+        default_factory=Params,
+        metadata=doc(
+            "What the run must do: name = STL formula over the run's signals, with always[a,b], eventually[a,b] "
+            "and until[a,b] in [s] from the start (docs/requirements.md); metrics.json gives each one's robustness.",
+            table=True,
+        ),
+    )
     provenance: Provenance = field(default_factory=Provenance, compare=False, repr=False, metadata={"internal": True})
     """Where each value came from (the file, a --set, a variant), for errors found after loading; not a key."""
 

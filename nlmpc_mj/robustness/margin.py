@@ -24,7 +24,7 @@ from typing import Any
 from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.errors import ConfigError
 from nlmpc_mj.robustness.runner import EXIT_INCOMPLETE, RESULT_STATUSES, Crash, Failure, Task, run_tasks, run_trial
-from nlmpc_mj.robustness.spec import MarginSpec, Sweep, linked, margin_replicates, trial_config
+from nlmpc_mj.robustness.spec import MarginSpec, Sweep, linked, margin_replicates, pass_bound, trial_config
 from nlmpc_mj.robustness.stats import wilson_interval
 
 
@@ -191,7 +191,7 @@ def run_margins(sweep: Sweep, pool: Executor | Any) -> list[Margin]:
             }
             # the typed config, made here once: [set], the controller's table, the value, perturbation and seed
             config = _config(sweep, search.controller, {**settings, **perturbation, "seed": seed})
-            args = (str(sweep.base), config, trial, sweep.criterion.final_position_error, None)
+            args = (str(sweep.base), config, trial, pass_bound(sweep), None)
             tasks.append(((s, value, r), run_trial, args))
 
     for s in range(len(searches)):

@@ -12,7 +12,9 @@ import numpy as np
 
 from nlmpc_mj.metrics import column
 from nlmpc_mj.provenance import lock_line, summary_line
-from nlmpc_mj.robustness.spec import Sweep, linked
+from nlmpc_mj.requirements.verdict import PASS
+from nlmpc_mj.requirements.verdict import column as robustness_column
+from nlmpc_mj.robustness.spec import Sweep, linked, requirement_names
 from nlmpc_mj.robustness.stats import (
     CHAOTIC_CV,
     bootstrap_interval,
@@ -180,8 +182,8 @@ def summary_markdown(sweep: Sweep, rows: list[dict[str, Any]], command: str) -> 
             if sweep.replicate is not None
             else ""
         )
-        + ". A trial passes if it completes (no tipping, no physics failure) with final position error "
-        f"<= {sweep.criterion.final_position_error} m.",
+        + ". "
+        + _pass_sentence(sweep),
         "",
         "- **success**: the pass fraction, with its Wilson 95% interval.",
         "- **IE**: the paper's integrated error (1/T) int |x - r|^2 dt over [x, y, theta] (an extra turn of the "
@@ -223,11 +225,75 @@ def summary_markdown(sweep: Sweep, rows: list[dict[str, Any]], command: str) -> 
                 f"| {c.a} | {c.b} | {c.pairs} | {c.rate_a:.0%} | {c.rate_b:.0%} | {c.difference:+.3f} | "
                 f"{_ci(c.interval, '+.3f')} | {c.a_only} | {c.b_only} | {c.p_value:.3g} |"
             )
+    lines += requirements_markdown(sweep, rows)
     errors = [r for r in rows if r.get("status") == "error"]
     if errors:
         lines += ["", f"{len(errors)} trials raised; first: `{errors[0].get('error')}`."]
     lines += ["", "## Provenance", "", f"Written with {summary_line()}.", "", lock_line()]
     return "\n".join(lines) + "\n"
+
+
+def _pass_sentence(sweep: Sweep) -> str:
+    """What passing means in this sweep: the [pass] rule and the requirements' names."""
+    formulas = [n for n in requirement_names(sweep) if n != PASS]
+    rule = f"final position error <= {sweep.criterion.final_position_error} m"
+    if not formulas:
+        return f"A trial passes if it completes (no tipping, no physics failure) with {rule}."
+    named = ", ".join(f"`{n}`" for n in formulas)
+    if sweep.pass_rule:
+        return (
+            f"A trial passes if it completes (no tipping, no physics failure) with {rule} (`pass`) "
+            f"and satisfies {named}."
+        )
+    return f"A trial passes if it completes (no tipping, no physics failure) and satisfies {named}."
+
+
+def requirements_markdown(sweep: Sweep, rows: list[dict[str, Any]]) -> list[str]:
+    """summary.md's requirements section (for a sweep with formulas): per controller, level and requirement,
+    the satisfaction rate with its Wilson 95% interval and the median robustness with its bootstrap 95% interval.
+    Without formulas (the [pass] rule alone) there is none: the table's success is the rule's satisfaction."""
+    assert sweep.config is not None
+    names = requirement_names(sweep)
+    if names == [PASS] or not names:
+        return []
+    lines = [
+        "",
+        "## Requirements",
+        "",
+        "Per requirement: **satisfied**, the fraction of trials with robustness >= 0, with its Wilson 95% interval; "
+        "**robustness**, the median robustness degree (in the unit of the formula's predicates), with a "
+        "percentile-bootstrap 95% interval, over the trials that have one (a trial that did not complete has "
+        "none for `pass` and counts as not satisfying it). Trials that raised are left out.",
+        "",
+        "| requirement | formula |",
+        "|---|---|",
+    ]
+    for name in names:
+        formula = sweep.config.requirements.get(name)
+        rule = f"completes with final position error <= {sweep.criterion.final_position_error} m"
+        text = f"`{formula}`" if formula is not None else rule
+        lines.append(f"| {name} | {text} |")
+    lines += [
+        "",
+        "| controller | mismatch | requirement | n | satisfied | satisfied 95% CI | robustness median | "
+        "robustness 95% CI |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for r in sorted(rows, key=lambda r: r["index"]):
+        if r.get("status") in ("completed", "failed"):
+            groups[(str(r["controller"]), str(r["level"]))].append(r)
+    for (controller, level), group in groups.items():
+        for name in names:
+            values = _finite(group, robustness_column(name))
+            satisfied = int(np.sum(values >= 0))
+            n = len(group)
+            lines.append(
+                f"| {controller} | {level} | {name} | {n} | {satisfied / n:.0%} | "
+                f"{_ci(wilson_interval(satisfied, n), '.2f')} | {_g(_median(values))} | "
+                f"{_ci(bootstrap_interval(values))} |"
+            )
+    return lines
 
 
 def _ci(interval: tuple[float, float], spec: str = ".3g") -> str:

@@ -41,7 +41,9 @@ from typing import Any, ParamSpec, TypeVar
 from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.errors import ConfigError, OutputError
 from nlmpc_mj.metrics import CSV_COLUMNS, csv_cells
-from nlmpc_mj.robustness.spec import Sweep, Trial, linked
+from nlmpc_mj.requirements import verdict
+from nlmpc_mj.requirements.verdict import PASS, column
+from nlmpc_mj.robustness.spec import Sweep, Trial, linked, pass_bound, requirement_names
 
 OUTCOME_COLUMNS = ("status", "passed", "failure_reason", "error")
 """results.csv's columns on how a trial ended, before its metrics: the run's status, the pass criterion's verdict,
@@ -51,6 +53,9 @@ METRIC_COLUMNS = [*OUTCOME_COLUMNS, *CSV_COLUMNS]
 ADDED_COLUMNS = ("solver_warning_counts", "physics_warning_counts", "inputs_clipped")
 """Columns newer than results.csv files written before them: such a file (without them) is resumed by rewriting it
 with them, empty in its old rows."""
+NEWER_COLUMNS = (*ADDED_COLUMNS, column(PASS))
+"""The columns an older results.csv may lack, resumed by rewriting it: :data:`ADDED_COLUMNS`, and the pass rule's
+robustness (``robustness.pass``, after the metrics)."""
 RENAMED_COLUMNS = {"solver_warnings": "solver_warning_total", "physics_warnings": "physics_warning_total"}
 """Older results.csv names of columns (their values unchanged): a file with them is resumed by rewriting it with
 the new names. ``physics_warnings`` is metrics.json's dict of MuJoCo's counters; the total has its own name."""
@@ -77,11 +82,12 @@ def columns(sweep: Sweep) -> list[str]:
     """results.csv's header: trial identity, the swept keys, the metrics."""
     keys = list(dict.fromkeys(real for k in [*sweep.grid, *sweep.montecarlo] for real in linked(k)))
     perturbed = [] if sweep.replicate is None else ["initial_state", "initial_input"]
-    return ["index", "controller", "level", "replicate", "seed", *keys, *perturbed, *METRIC_COLUMNS]
+    robustness = [column(name) for name in requirement_names(sweep)]
+    return ["index", "controller", "level", "replicate", "seed", *keys, *perturbed, *METRIC_COLUMNS, *robustness]
 
 
 def run_trial(
-    base: str, config: ExperimentConfig | ConfigError, trial: dict[str, Any], bound: float, rrd: str | None
+    base: str, config: ExperimentConfig | ConfigError, trial: dict[str, Any], bound: float | None, rrd: str | None
 ) -> dict[str, Any]:
     """Run one trial in this process and return its results.csv row (never raises for a trial's sake).
 
@@ -91,11 +97,11 @@ def run_trial(
             it pickles), or the ConfigError that making it raised (the row's error).
         trial: The trial's identity (index, controller, level, params, seed; replicate and perturbation
             if it has them).
-        bound: The pass criterion's final position error in [m].
+        bound: The pass rule's final position error in [m], or None where the sweep's rule does not apply
+            (:func:`~nlmpc_mj.robustness.spec.pass_bound`).
         rrd: Path of a recording to write, or None.
     """
     from nlmpc_mj.loop import run_experiment
-    from nlmpc_mj.robustness.spec import PassCriterion
 
     row: dict[str, Any] = {k: trial[k] for k in ("index", "controller", "level", "seed")}
     row["replicate"] = trial.get("replicate", 0)
@@ -115,7 +121,9 @@ def run_trial(
         row.update(status="error", passed=False, error=f"{type(exc).__name__}: {exc}")
         return row
     row.update(_flatten(metrics))
-    row["passed"] = PassCriterion(bound).passed(metrics)
+    judged = verdict.outcome(metrics, bound)
+    row["passed"] = judged.passed
+    row.update({column(name): value for name, value in judged.robustness.items()})
     return row
 
 
@@ -471,7 +479,7 @@ def run_sweep(
                 str(sweep.base),
                 prepared(trial, sweep),
                 asdict(trial),
-                sweep.criterion.final_position_error,
+                pass_bound(sweep),
                 None if rrd_mode == "none" else str(rrd_path(trial)),
             ),
         )
@@ -603,7 +611,7 @@ def _prepare_append(results: Path, header: list[str]) -> bool:
         os.truncate(results, 0)
         return True
     renamed = [RENAMED_COLUMNS.get(c, c) for c in found]
-    if found != header and renamed == [c for c in header if c not in ADDED_COLUMNS]:
+    if found != header and renamed == [c for c in header if c not in NEWER_COLUMNS]:
         # an older version's file: its columns renamed, the newer ones added (empty in its rows)
         rows = [{RENAMED_COLUMNS.get(k, k): v for k, v in row.items()} for row in _parse_rows(results)[1]]
         _rewrite(results, header, rows)

@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -53,6 +52,8 @@ from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.config.variants import with_values
 from nlmpc_mj.errors import ConfigError
 from nlmpc_mj.registry import is_plugin
+from nlmpc_mj.requirements.verdict import outcome
+from nlmpc_mj.requirements.verdict import requirement_names as requirement_names_of
 from nlmpc_mj.robot import is_path
 
 DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std")}
@@ -136,14 +137,8 @@ class PassCriterion:
     final_position_error: float = field(default=0.05, metadata=doc("Bound in [m].", positive=True))
 
     def passed(self, metrics: Mapping[str, Any]) -> bool:
-        error = metrics.get("final_position_error")
-        return (
-            metrics.get("status") == "completed"
-            and not metrics.get("tipped", False)
-            and error is not None
-            and math.isfinite(error)
-            and error <= self.final_position_error
-        )
+        """Whether a run with these metrics passes this rule and its own requirements (:func:`outcome`)."""
+        return outcome(metrics, self.final_position_error).passed
 
 
 @dataclass(frozen=True)
@@ -192,6 +187,8 @@ class Sweep:
     margin_pass_rate: float = DEFAULT_PASS_RATE
     config: ExperimentConfig | None = None
     """The base config with [set] applied, which every trial's config varies (:func:`trial_config`)."""
+    pass_rule: bool = True
+    """Whether the [pass] rule is one of the requirements: the file has a [pass] table, or no [requirements]."""
     search: dict[str, Any] = field(default_factory=dict)
     """The [search] table as the file gives it: the box that ``nlmpc-mj falsify`` searches
     (:mod:`nlmpc_mj.falsification`, which validates it); empty for a sweep without one."""
@@ -230,6 +227,18 @@ class Trial:
             ConfigError: a value that makes the config invalid (against the sweep file).
         """
         return trial_config(sweep, self.controller, self.values())
+
+
+def requirement_names(sweep: Sweep) -> list[str]:
+    """The sweep's requirements, in results.csv's order: ``pass`` (its [pass] rule) where it applies, then the
+    formulas of the base experiment and of the sweep's [requirements]."""
+    assert sweep.config is not None, "a Sweep from load_sweep has its config"
+    return requirement_names_of(sweep.config.requirements, sweep.pass_rule)
+
+
+def pass_bound(sweep: Sweep) -> float | None:
+    """The [pass] rule's final position error bound in [m], or None where the rule does not apply."""
+    return sweep.criterion.final_position_error if sweep.pass_rule else None
 
 
 def trial_config(sweep: Sweep, controller: str, values: Mapping[str, Any]) -> ExperimentConfig:
@@ -296,9 +305,12 @@ def load_sweep(path: str | Path) -> Sweep:
         replicate=replicate,
         margin_pass_rate=pass_rate,
         search=search,
+        pass_rule="pass" in raw or "requirements" not in raw,
     )
     common, tables = _spread(sweep, base_config)
-    sweep = replace(sweep, config=_common_config(replace(sweep, common=common), base_config), controllers=tables)
+    config = _common_config(replace(sweep, common=common), base_config)
+    config = _with_requirements(config, _table(raw.get("requirements", {}), "requirements", source), source)
+    sweep = replace(sweep, config=config, controllers=tables)
     _check_keys(sweep)
     sweep = _with_initial_condition(sweep)
     _check_overlaps(sweep)
@@ -449,6 +461,14 @@ def _common_config(sweep: Sweep, base: ExperimentConfig) -> ExperimentConfig:
         return with_values(base, sweep.common, source=str(sweep.source))
     except ConfigError as exc:
         raise ConfigError(str(sweep.source), "set", f"{exc.key}: {exc.problem}" if exc.key else exc.problem) from None
+
+
+def _with_requirements(config: ExperimentConfig, table: dict[str, Any], source: str) -> ExperimentConfig:
+    """The base config (after [set]) with the sweep's [requirements] added to its own (a name in both: the
+    sweep's formula); each checked against the base, a problem named as the sweep file's key."""
+    if not table:
+        return config
+    return with_values(config, {f"requirements.{name}": formula for name, formula in table.items()}, source=source)
 
 
 def _with_initial_condition(sweep: Sweep) -> Sweep:

@@ -85,7 +85,7 @@ def test_resume_reads_and_extends_a_results_csv_without_the_added_columns(sweep,
     old_name = {new: name for name, new in runner.RENAMED_COLUMNS.items()}
     with (tmp_path / "fresh.csv").open(newline="") as handle:
         reader = csv.DictReader(handle)
-        header = [old_name.get(c, c) for c in reader.fieldnames if c not in runner.ADDED_COLUMNS]
+        header = [old_name.get(c, c) for c in reader.fieldnames if c not in runner.NEWER_COLUMNS]
         kept = [{old_name.get(k, k): v for k, v in row.items()} for row in reader if int(row["index"]) < 5]
     with old.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=header, extrasaction="ignore")
@@ -96,7 +96,7 @@ def test_resume_reads_and_extends_a_results_csv_without_the_added_columns(sweep,
     assert (old.read_text().splitlines()[0]).split(",") == list(
         csv.DictReader((tmp_path / "fresh.csv").open()).fieldnames
     )
-    added = set(runner.ADDED_COLUMNS)
+    added = set(runner.NEWER_COLUMNS)
     assert [r["inputs_clipped"] for r in rows] == [""] * 5 + [0] * 3
     assert [{k: v for k, v in r.items() if k not in added} for r in comparable(rows)] == [
         {k: v for k, v in r.items() if k not in added} for r in comparable(fresh)
