@@ -19,7 +19,7 @@ from nlmpc_mj.loggers import Logger, NullLogger
 from nlmpc_mj.metrics import compute_metrics, estimation_metrics, run_warnings
 from nlmpc_mj.plants import Plant, make_plant
 from nlmpc_mj.references import Reference, make_reference
-from nlmpc_mj.requirements.signals import available, run_signals
+from nlmpc_mj.requirements.signals import available, monitor_period, run_signals
 from nlmpc_mj.requirements.verdict import evaluate
 from nlmpc_mj.result import ControlTrace, Metrics, Result
 
@@ -181,17 +181,19 @@ def run_requirements(
 ) -> dict[str, dict[str, Any]]:
     """The config's requirements evaluated on the run's signals (metrics.json's ``requirements``)."""
     steps = getattr(plant, "step_signals", None)  # the MuJoCo plant's own signals; a plug-in plant may lack them
+    period = monitor_period(cfg.control_dt)
+    stride = round(period / cfg.control_dt)
     samples = run_signals(
         cfg.duration,
-        cfg.control_dt,
-        every,
+        period,
+        every * stride,
         poses,
         refs,
-        np.array(control.command).reshape(-1, 2),
+        np.array(control.command).reshape(-1, 2)[::stride],
         steps() if steps is not None else None,
     )
     known = tuple(s.name for s in available(cfg.plant.type))
-    return evaluate(dict(cfg.requirements), known, cfg.control_dt, samples)
+    return evaluate(dict(cfg.requirements), known, period, samples)
 
 
 class SampleHold:

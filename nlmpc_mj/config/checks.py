@@ -225,7 +225,7 @@ def _check_reference(cfg: ExperimentConfig, origin: Origin) -> None:
 
 def _check_requirements(cfg: ExperimentConfig, origin: Origin) -> None:
     """Each requirement a formula that parses, over the plant's signals, read within the run."""
-    from nlmpc_mj.requirements.signals import available
+    from nlmpc_mj.requirements.signals import available, monitor_period
     from nlmpc_mj.requirements.stl import FormulaError, monitor
     from nlmpc_mj.requirements.verdict import PASS
 
@@ -239,7 +239,7 @@ def _check_requirements(cfg: ExperimentConfig, origin: Origin) -> None:
         if not isinstance(formula, str) or not formula.strip():
             raise origin.error(key, f"expected an STL formula (a string), got {formula!r}")
         try:
-            parsed = monitor(formula, known, cfg.controller.dt)
+            parsed = monitor(formula, known, monitor_period(cfg.controller.dt))
         except FormulaError as exc:
             problem = str(exc)
             if "unknown signal" in problem and cfg.plant.type != "mujoco":

@@ -1,7 +1,9 @@
 """The signals a requirement may name: what each is, its unit, and its samples on the run's control grid.
 
-Every signal is sampled at the control samples t_k = k * controller.dt, k = 0 .. K, where K * dt is the
-run's duration (so the grid includes the end of the run). A run that ended early (tipped, a physics or
+Every signal is sampled on the monitor's grid t_k = k * p, k = 0 .. K, where K * p is the run's duration (so
+the grid includes the end of the run) and p is the monitor period (:func:`monitor_period`): the control sample
+time ``controller.dt``, or a whole number of control samples of at least :data:`MIN_PERIOD` where the controller
+samples faster (a feedback law at the plant's 1 ms step), since monitoring costs in proportion to the samples. A run that ended early (tipped, a physics or
 controller failure) holds its last sample to the end: the robot stays where it stopped. The plant's own
 signals (the achieved velocities, tilt and wheel slip: :data:`PLANT_SIGNALS`) exist on the MuJoCo plant
 only; the plant reports them at its own rate and they are reduced to the grid as each signal's doc says.
@@ -9,12 +11,27 @@ only; the plant reports them at its own rate and they are reduced to the grid as
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PLANT_SIGNALS", "SIGNALS", "Signal", "available", "control_grid", "run_signals"]
+__all__ = [
+    "MIN_PERIOD",
+    "PLANT_SIGNALS",
+    "SIGNALS",
+    "Signal",
+    "available",
+    "control_grid",
+    "monitor_period",
+    "run_signals",
+]
+
+MIN_PERIOD = 0.02
+"""The shortest monitor period in [s]: RTAMT evaluates a formula in about 50 us per sample, so a 10 s run of a
+feedback law sampled at 1 ms would cost 0.5 s per formula; at 20 ms its 501 samples cost a few percent of the run
+(benchmarks/requirements.py)."""
 
 
 @dataclass(frozen=True)
@@ -85,8 +102,14 @@ def available(plant_type: str) -> tuple[Signal, ...]:
     return SIGNALS + (PLANT_SIGNALS if plant_type == "mujoco" else ())
 
 
+def monitor_period(dt: float) -> float:
+    """The monitor period in [s] of a controller sampled every ``dt`` [s]: the smallest whole number of its
+    samples that is at least :data:`MIN_PERIOD` (``dt`` itself from 20 ms up)."""
+    return dt * max(1, math.ceil(MIN_PERIOD / dt - 1e-9))
+
+
 def control_grid(duration: float, dt: float) -> np.ndarray:
-    """The sample times t_k = k * dt, k = 0 .. round(duration / dt), in [s]."""
+    """The sample times t_k = k * dt, k = 0 .. round(duration / dt), in [s] (``dt``: the monitor period)."""
     return np.arange(round(duration / dt) + 1) * dt
 
 
@@ -109,11 +132,12 @@ def run_signals(
 
     Args:
         duration: The run's planned duration in [s].
-        dt: The control sample time in [s].
-        every: Plant steps per control sample.
+        dt: The monitor period in [s] (:func:`monitor_period`), a whole number of control samples.
+        every: Plant steps per monitor period.
         poses: Plant-rate true poses from t = 0, (N + 1, 3) [m, m, rad].
         refs: The reference poses at the same times, (N + 1, 3).
-        commands: The input held from each control sample, (K, 2) [m/s, rad/s].
+        commands: The input held from each monitor sample, (K, 2) [m/s, rad/s] (every control sample's, where
+            the monitor period is the control sample time).
         plant_steps: The plant's own signals per plant step (N,) (step i ends at poses[i + 1]), by name; None
             for a plant without them.
 

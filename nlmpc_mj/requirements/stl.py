@@ -6,7 +6,8 @@ Boolean connectives (``not``, ``and``, ``or``, ``->``), and the temporal operato
 ``eventually[a,b]``, ``until[a,b]`` (bounds in seconds from the time at which the operator is read), and
 without bounds to the end of the run. A formula holds at t = 0: its robustness is read there. Positive
 robustness is the margin by which the run satisfies it; negative, by how much it fails it (in the unit of the
-predicates' signals). RTAMT's discrete time needs every bound to be a whole number of control samples.
+predicates' signals). RTAMT's discrete time needs every bound to be a whole number of the monitor's samples (the control samples,
+:func:`.signals.monitor_period`).
 
 Parsing costs milliseconds, evaluating a run's signals a fraction of one; a process parses each formula once
 (:func:`monitor`) and evaluates it for every run.
@@ -99,9 +100,7 @@ def monitor(formula: str, known: tuple[str, ...], dt: float) -> Monitor:
     for bound in bounds:
         ratio = bound / dt
         if abs(ratio - round(ratio)) > _TOLERANCE * max(1.0, ratio):
-            raise FormulaError(
-                f"the bound {bound:g} s is not a whole number of control samples (controller.dt = {dt:g} s)"
-            )
+            raise FormulaError(f"the bound {bound:g} s is not a whole number of the monitor's samples (every {dt:g} s)")
     return Monitor(formula, tuple(sorted(named)), horizon(spec.ast.specs[0], dt), spec)
 
 

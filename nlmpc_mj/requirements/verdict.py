@@ -48,7 +48,7 @@ def evaluate(
     Args:
         formulas: The requirements by name (checked when the config was loaded).
         known: The signals of the run's plant (:func:`.signals.available`).
-        dt: The control sample time in [s].
+        dt: The monitor period in [s] (:func:`.signals.monitor_period`).
         samples: The run's signals on the control grid (:func:`.signals.run_signals`).
 
     Returns:
