@@ -293,6 +293,7 @@ def _run(args: argparse.Namespace) -> int:
     from nlmpc_mj.loop import build_controller, run_experiment
     from nlmpc_mj.metrics import warnings_line
     from nlmpc_mj.outputs.files import ERROR_FILE, prepare_output_dir, prepare_output_file, write_outputs
+    from nlmpc_mj.requirements.verdict import requirements_line
 
     if args.no_rrd and (args.save is not None or args.spawn or args.connect):
         raise ConfigError("--no-rrd", "", "contradicts --save, --spawn and --connect; give one or the other")
@@ -325,6 +326,8 @@ def _run(args: argparse.Namespace) -> int:
         print(f"error: {m['failure_reason']}{kept}", file=sys.stderr)
     elif m["failure_reason"]:
         print(f"ended early: {m['failure_reason']}")
+    if "requirements" in m:
+        print(requirements_line(m["requirements"]))
     line = warnings_line(m["warnings"])
     if line is not None:  # the solver's and MuJoCo's warnings, counted: one line, not one per occurrence
         print(line, file=sys.stderr)

@@ -117,6 +117,12 @@ def _lit(v):
         (["controller.lateral_accel_max=true"], "controller.lateral_accel_max", "expected a number or 'robot'"),
         (['controller.type="samson"', "controller.lateral_accel_max=1.0"], "controller.lateral_accel_max", "MPC"),
         (['controller.qp_solver="osqp"'], "controller.qp_solver", "valid: daqp, qrqp"),
+        (['requirements.up="always(tilt < 0.3)"'], "requirements.up", "need plant.type = 'mujoco'"),
+        (['requirements.late="eventually[0,30](x < 1)"'], "requirements.late", "past the run's end"),
+        (['requirements.cut="always[0,2](x < "'], "requirements.cut", "does not parse"),
+        (['requirements.odd="always[0,0.3](x < 1)"'], "requirements.odd", "not a whole number"),
+        (['requirements.pass="always(x < 1)"'], "requirements.pass", "[pass] rule"),
+        (["requirements.n=3"], "requirements.n", "expected an STL formula"),
     ],
 )
 def test_bad_values_name_the_key_and_the_problem(overrides, key, fragment):
@@ -356,3 +362,12 @@ def test_a_feedback_gains_old_name_says_its_new_one(old, new, law):
         load_config("paper/fig03_samson", [f"controller.{old}=2.0"])
     assert info.value.key == f"controller.{old}"
     assert f"now {new!r} with type = {law!r}" in info.value.problem
+
+
+def test_a_files_requirements_load_and_a_bad_one_names_the_file_and_the_requirement():
+    text = MINIMAL + '[requirements]\nreach = "eventually[0,10](position_error < 0.05)"\n'
+    assert dict(load_config("r.toml", text=text).requirements) == {"reach": "eventually[0,10](position_error < 0.05)"}
+    with pytest.raises(ConfigError) as info:
+        load_config("r.toml", text=text.replace("position_error", "distance"))
+    assert (info.value.source, info.value.key) == ("r.toml", "requirements.reach")
+    assert "unknown signal 'distance'" in info.value.problem

@@ -23,7 +23,16 @@ import numpy as np
 
 from nlmpc_mj.requirements.stl import monitor
 
-__all__ = ["PASS", "Outcome", "column", "evaluate", "outcome", "pass_robustness", "requirement_names"]
+__all__ = [
+    "PASS",
+    "Outcome",
+    "column",
+    "evaluate",
+    "outcome",
+    "pass_robustness",
+    "requirement_names",
+    "requirements_line",
+]
 
 PASS = "pass"
 """The name of a sweep's pass rule among its requirements."""
@@ -103,3 +112,12 @@ def outcome(metrics: Mapping[str, Any], bound: float | None) -> Outcome:
         satisfied.append(bool(entry["satisfied"]))
     completed = metrics.get("status") == "completed" and not metrics.get("tipped", False)
     return Outcome(passed=completed and all(satisfied), robustness=robustness)
+
+
+def requirements_line(results: Mapping[str, Mapping[str, Any]]) -> str:
+    """One line on a run's requirements, e.g. "requirements: 1 of 2 satisfied: reach +0.0496, settle -0.012 (fails)"."""
+    held = sum(1 for r in results.values() if r["satisfied"])
+    parts = [
+        f"{name} {r['robustness']:+.3g}" + ("" if r["satisfied"] else " (fails)") for name, r in results.items()
+    ]
+    return f"requirements: {held} of {len(results)} satisfied: {', '.join(parts)}"

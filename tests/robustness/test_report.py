@@ -220,3 +220,32 @@ def test_summary_md_ends_with_its_provenance(replicated):
     p = provenance()
     assert (f"git commit `{p['git_commit']}`" if p["git_commit"] else "no git checkout") in section
     assert f"Python {platform.python_version()}" in section and f"`{platform.platform()}`" in section
+
+
+def test_the_summary_gives_each_requirements_satisfaction_and_median_robustness_with_their_intervals(tmp_path):
+    from nlmpc_mj.robustness.stats import bootstrap_interval, wilson_interval
+
+    path = tmp_path / "r.toml"
+    path.write_text(SWEEP + '[requirements]\nsettle = "always[1,2](position_error < 0.5)"\n')
+    sweep = load_sweep(path)
+    values = [0.1, -0.2, 0.3, 0.05, -0.01]
+    rows = [
+        {"index": i, "controller": "exp", "level": "montecarlo", "seed": i, "status": "completed",
+         "passed": v >= 0, "robustness.settle": v}
+        for i, v in enumerate(values)
+    ]  # fmt: skip
+    rows.append({"index": 5, "controller": "exp", "level": "montecarlo", "seed": 5, "status": "error", "passed": False})
+    text = summary_markdown(sweep, rows, "nlmpc-mj sweep r.toml")
+    assert "satisfies `settle`" in text and "| settle | `always[1,2](position_error < 0.5)` |" in text
+    lo, hi = wilson_interval(3, 5)
+    blo, bhi = bootstrap_interval(values)
+    line = next(x for x in text.splitlines() if x.startswith("| exp | montecarlo | settle |"))
+    assert line == f"| exp | montecarlo | settle | 5 | 60% | [{lo:.2f}, {hi:.2f}] | 0.05 | [{blo:.3g}, {bhi:.3g}] |"
+    # a sweep with the rule alone has no such section: its success column is the rule's satisfaction
+    assert "## Requirements" not in summary_markdown(load_sweep(_write(tmp_path, SWEEP)), rows, "x")
+
+
+def _write(tmp_path, text):
+    path = tmp_path / "plain.toml"
+    path.write_text(text)
+    return path

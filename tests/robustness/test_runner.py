@@ -236,3 +236,22 @@ def test_a_signal_stops_the_sweep_keeping_finished_rows_and_resume_finishes_it(t
     assert resumed.returncode == 0, resumed.stderr
     final = read_results(results)
     assert sorted(r["index"] for r in final) == list(range(804))
+
+
+def test_a_sweeps_requirements_are_columns_and_passing_is_satisfying_them_all(tmp_path):
+    """Robustness columns equal an independent computation from the same rows' metrics, and passed follows."""
+    from sweeps import SWEEP as BASE
+
+    path = tmp_path / "req.toml"
+    path.write_text(
+        BASE + '[requirements]\nnear = "always[1.8,2](position_error < 0.25)"\n[pass]\nfinal_position_error = 0.19\n'
+    )
+    rows = run(load_sweep(path), Inline(), tmp_path / "r.csv")
+    header = (tmp_path / "r.csv").read_text().splitlines()[0].split(",")
+    assert header[-2:] == ["robustness.pass", "robustness.near"]
+    for r in rows:
+        assert r["robustness.pass"] == pytest.approx(0.19 - r["final_position_error"], abs=1e-12)
+        # the last sample of [1.8, 2] is the end: the rule's error is at most the window's worst
+        assert r["robustness.near"] <= 0.25 - r["final_position_error"] + 1e-12
+        assert r["passed"] is (r["robustness.pass"] >= 0 and r["robustness.near"] >= 0)
+    assert {r["passed"] for r in rows} == {True, False}  # both outcomes occur in this small sweep

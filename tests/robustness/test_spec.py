@@ -310,3 +310,31 @@ def test_a_controller_is_checked_at_a_monte_carlo_draw(tmp_path):
         '"plant.mismatch.measurement_delay+controller.assumed_delay" = { dist = "uniform", low = 0.0, high = 0.05 }\n'
     )
     assert list(load_sweep(write(tmp_path, text)).controllers) == ["compensated"]
+
+
+REQUIRED = SWEEP + """
+[requirements]
+settle = "always[1,2](position_error < 0.5)"
+"""
+
+
+def test_requirements_join_the_bases_and_the_pass_rule_applies_with_a_pass_table_or_without_requirements(tmp_path):
+    from nlmpc_mj.robustness.spec import pass_bound, requirement_names
+
+    plain = load_sweep(write(tmp_path, SWEEP))
+    assert requirement_names(plain) == ["pass"] and pass_bound(plain) == 0.05
+    own = load_sweep(write(tmp_path, REQUIRED))
+    assert requirement_names(own) == ["settle"] and pass_bound(own) is None
+    both = load_sweep(write(tmp_path, REQUIRED + "[pass]\nfinal_position_error = 0.1\n"))
+    assert requirement_names(both) == ["pass", "settle"] and pass_bound(both) == 0.1
+    assert dict(both.config.requirements) == {"settle": "always[1,2](position_error < 0.5)"}
+    # every trial's config has them
+    assert all(dict(t.config(both).requirements) == dict(both.config.requirements) for t in trials(both))
+
+
+def test_a_bad_requirement_in_a_sweep_names_the_sweep_file_and_the_requirement(tmp_path):
+    path = write(tmp_path, REQUIRED.replace("always[1,2]", "always[1,3]"))  # duration is 2 s
+    with pytest.raises(ConfigError) as info:
+        load_sweep(path)
+    assert info.value.source == str(path) and info.value.key == "requirements.settle"
+    assert "past the run's end (duration = 2 s)" in info.value.problem
