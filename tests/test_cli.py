@@ -110,6 +110,10 @@ def test_set_and_out(tmp_path):
         ),
         (["run", "--set", "duration=-1"], "error: --set duration=-1: must be > 0"),
         (["run", "--set", "nonsense"], "error: --set nonsense: expected KEY=VALUE"),
+        (
+            ["run", "--set", 'requirements.reach="eventually[0,5](distance < 0.05)"'],
+            "error: --set requirements.reach=\"eventually[0,5](distance < 0.05)\": unknown signal 'distance'",
+        ),
     ],
 )
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, expected):

@@ -1,12 +1,13 @@
-"""The signals a requirement may name: what each is, its unit, and its samples on the run's control grid.
+"""The signals a requirement may name: what each is, its unit, and its samples on the monitor's grid.
 
 Every signal is sampled on the monitor's grid t_k = k * p, k = 0 .. K, where K * p is the run's duration (so
 the grid includes the end of the run) and p is the monitor period (:func:`monitor_period`): the control sample
 time ``controller.dt``, or a whole number of control samples of at least :data:`MIN_PERIOD` where the controller
-samples faster (a feedback law at the plant's 1 ms step), since monitoring costs in proportion to the samples. A run that ended early (tipped, a physics or
-controller failure) holds its last sample to the end: the robot stays where it stopped. The plant's own
-signals (the achieved velocities, tilt and wheel slip: :data:`PLANT_SIGNALS`) exist on the MuJoCo plant
-only; the plant reports them at its own rate and they are reduced to the grid as each signal's doc says.
+samples faster (a feedback law at the plant's 1 ms step), since monitoring costs in proportion to the samples.
+A run that ended early (tipped, a physics or controller failure) holds its last sample to the end: the robot
+stays where it stopped. The plant's own signals (the achieved velocities, tilt and wheel slip:
+:data:`PLANT_SIGNALS`) exist on the MuJoCo plant only; the plant reports them at its own rate and they are
+reduced to the grid as each signal's doc says.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ __all__ = [
     "control_grid",
     "monitor_period",
     "run_signals",
+    "signals_table",
 ]
 
 MIN_PERIOD = 0.02
@@ -76,19 +78,19 @@ SIGNALS: tuple[Signal, ...] = (
 """The signals of every run, on either plant."""
 
 PLANT_SIGNALS: tuple[Signal, ...] = (
-    Signal("u_achieved", "m/s", "The chassis' forward speed at the plant step that ends at t (MuJoCo only)."),
-    Signal("w_achieved", "rad/s", "The chassis' turn rate at the plant step that ends at t (MuJoCo only)."),
+    Signal("u_achieved", "m/s", "The chassis' forward speed at the plant step that ends at t."),
+    Signal("w_achieved", "rad/s", "The chassis' turn rate at the plant step that ends at t."),
     Signal(
         "tilt",
         "rad",
-        "Largest of |roll| and |pitch| of the chassis over the plant steps of the sample interval that ends "
-        "at t (the first step's at t = 0; MuJoCo only).",
+        "The larger of the chassis' absolute roll and pitch, largest over the plant steps of the sample interval "
+        "that ends at t (the first step's at t = 0).",
     ),
     Signal(
         "wheel_slip",
         "m/s",
         "Largest contact-point slip speed of the two wheels over the plant steps of the sample interval that "
-        "ends at t (the first step's at t = 0; MuJoCo only).",
+        "ends at t (the first step's at t = 0).",
     ),
 )
 """The MuJoCo plant's own signals (it reports them per plant step: :meth:`MujocoPlant.signals`)."""
@@ -189,3 +191,13 @@ def _on_grid(steps: np.ndarray, every: int, n: int, peak: bool) -> np.ndarray:
         else:
             out[k] = steps[lo:hi].max() if peak else steps[hi - 1]
     return out
+
+
+def signals_table() -> str:
+    """docs/requirements.md's table of the signals: name, unit, plant, meaning."""
+    lines = ["| signal | unit | plant | meaning |", "|---|---|---|---|"]
+    for s in SIGNALS:
+        lines.append(f"| `{s.name}` | {s.unit} | both | {s.doc} |")
+    for s in PLANT_SIGNALS:
+        lines.append(f"| `{s.name}` | {s.unit} | MuJoCo | {s.doc} |")
+    return "\n".join(lines) + "\n"

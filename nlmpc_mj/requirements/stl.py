@@ -1,16 +1,20 @@
-"""Requirements as signal temporal logic: RTAMT parses each formula and computes its robustness degree.
+"""Requirements as signal temporal logic: RTAMT parses each formula; its robustness is RTAMT's discrete-time one.
 
-A formula is RTAMT's STL (its discrete-time semantics) over the run's signals (:mod:`.signals`): predicates
-``signal < c`` (``<=``, ``>``, ``>=``, ``==``, ``!==``) and arithmetic on signals (``abs``, ``+``, ...), the
-Boolean connectives (``not``, ``and``, ``or``, ``->``), and the temporal operators ``always[a,b]``,
-``eventually[a,b]``, ``until[a,b]`` (bounds in seconds from the time at which the operator is read), and
-without bounds to the end of the run. A formula holds at t = 0: its robustness is read there. Positive
-robustness is the margin by which the run satisfies it; negative, by how much it fails it (in the unit of the
-predicates' signals). RTAMT's discrete time needs every bound to be a whole number of the monitor's samples (the control samples,
-:func:`.signals.monitor_period`).
+A formula is RTAMT's STL over the run's signals (:mod:`.signals`): predicates ``signal < c`` (``<=``, ``>``,
+``>=``, ``==``, ``!==``) and arithmetic on signals (``abs``, ``sqrt``, ``exp``, ``pow``, ``+``, ``-``, ``*``,
+``/``), the Boolean connectives (``not``, ``and``, ``or``, ``->``, ``<->``, ``xor``), and the temporal operators
+``always[a,b]``, ``eventually[a,b]``, ``until[a,b]`` (bounds in seconds from the time at which the operator is
+read), and without bounds to the end of the run. A formula holds at t = 0: its robustness is read there.
+Positive robustness is the margin by which the run satisfies it; negative, by how much it fails it (in the unit
+of the predicates' signals). RTAMT's discrete time needs every bound to be a whole number of the monitor's
+samples (the control samples, :func:`.signals.monitor_period`).
 
-Parsing costs milliseconds, evaluating a run's signals a fraction of one; a process parses each formula once
-(:func:`monitor`) and evaluates it for every run.
+RTAMT parses (the field's grammar: the formulas PSY-TaLiRo takes). Its own offline interpreter loops in Python:
+about 50 us per sample for an always, and its bounded until is quadratic in the window (7 s for one formula on a
+10 s run sampled every 20 ms; benchmarks/requirements.py). So the parsed formula is evaluated here with NumPy,
+node by node, with RTAMT's discrete-time semantics (its windows, and its padding past the end of the trace);
+tests check this against RTAMT's interpreter on random formulas. A formula with a node this evaluator has no
+rule for (the past-time operators, rise and fall) is evaluated by RTAMT's interpreter.
 """
 
 from __future__ import annotations
@@ -44,15 +48,26 @@ class Monitor:
         signals: The signals it names, sorted.
         horizon: How far past t = 0 it reads the signals, in [s] (an unbounded operator counts 0: it reads
             to the end of the run, whatever its length).
+        period: The signals' sample period in [s].
     """
 
     formula: str
     signals: tuple[str, ...]
     horizon: float
+    period: float
     _spec: Any
+    _fast: bool
 
     def robustness(self, samples: Mapping[str, np.ndarray]) -> float:
-        """The formula's robustness at t = 0 over ``samples`` (each signal on the control grid, with "t")."""
+        """The formula's robustness at t = 0 over ``samples`` (each signal on the monitor's grid, with "t")."""
+        if self._fast:
+            n = len(samples["t"])
+            signals = {name: np.asarray(samples[name], dtype=float) for name in self.signals}
+            return float(_robustness(self._spec.ast.specs[0], signals, n, self.period)[0])
+        return self.interpreted(samples)
+
+    def interpreted(self, samples: Mapping[str, np.ndarray]) -> float:
+        """The same by RTAMT's own interpreter (the reference the NumPy evaluation is tested against)."""
         data: dict[str, list[float]] = {"time": [float(v) for v in samples["t"]]}
         for name in self.signals:
             data[name] = [float(v) for v in samples[name]]
@@ -89,8 +104,7 @@ def monitor(formula: str, known: tuple[str, ...], dt: float) -> Monitor:
     for name in sorted(named):
         spec.declare_var(name, "float")
     spec.spec = formula
-    milliseconds = dt * 1e3
-    spec.set_sampling_period(milliseconds, "ms", 0.1)
+    spec.set_sampling_period(round(dt * 1e6), "us", 0.1)  # whole microseconds: RTAMT divides exactly
     try:
         with _quiet():
             spec.parse()
@@ -101,7 +115,8 @@ def monitor(formula: str, known: tuple[str, ...], dt: float) -> Monitor:
         ratio = bound / dt
         if abs(ratio - round(ratio)) > _TOLERANCE * max(1.0, ratio):
             raise FormulaError(f"the bound {bound:g} s is not a whole number of the monitor's samples (every {dt:g} s)")
-    return Monitor(formula, tuple(sorted(named)), horizon(spec.ast.specs[0], dt), spec)
+    top = spec.ast.specs[0]
+    return Monitor(formula, tuple(sorted(named)), horizon(top, dt), dt, spec, _supported(top))
 
 
 def _first_line(exc: BaseException) -> str:
@@ -160,3 +175,98 @@ def horizon(node: Any, dt: float) -> float:
 def finite(value: float) -> float | None:
     """A robustness for JSON: None where it is not finite."""
     return value if math.isfinite(value) else None
+
+
+_BINARY = {
+    "Addition": np.add,
+    "Subtraction": np.subtract,
+    "Multiplication": np.multiply,
+    "Division": np.divide,
+    "Pow": np.power,
+    "Conjunction": np.minimum,
+    "Disjunction": np.maximum,
+    "Implies": lambda a, b: np.maximum(-a, b),
+    "Iff": lambda a, b: -np.abs(a - b),
+    "Xor": lambda a, b: np.abs(a - b),
+}
+_UNARY = {"Abs": np.abs, "Sqrt": np.sqrt, "Exp": np.exp, "Neg": np.negative}
+_TEMPORAL = {"Always", "Eventually", "Until", "TimedAlways", "TimedEventually", "TimedUntil", "Next", "StrongNext"}
+_LEAVES = {"Variable", "Constant", "Predicate"}
+
+
+def _supported(node: Any) -> bool:
+    """Whether every node of a formula has a rule in :func:`_robustness`."""
+    kind = type(node).__name__
+    if kind not in _BINARY and kind not in _UNARY and kind not in _TEMPORAL and kind not in _LEAVES:
+        return False
+    if kind == "Variable" and getattr(node, "field", None):
+        return False
+    return all(_supported(child) for child in _children(node))
+
+
+def _samples(node: Any, period: float) -> tuple[int, int]:
+    """A timed operator's bounds in samples of ``period`` (checked whole when the formula was parsed)."""
+    interval = _interval(node)
+    assert interval is not None
+    return round(interval[0] / period), round(interval[1] / period)
+
+
+def _window(x: np.ndarray, begin: int, end: int, pad: float) -> np.ndarray:
+    """(n, end - begin + 1): row i holds x[i + begin .. i + end], past the end padded with ``pad``."""
+    n = len(x)
+    padded = np.concatenate([x, np.full(end + 1, pad)])
+    return np.lib.stride_tricks.sliding_window_view(padded[begin:], end - begin + 1)[:n]
+
+
+def _robustness(node: Any, signals: Mapping[str, np.ndarray], n: int, period: float) -> np.ndarray:
+    """The robustness of ``node`` at every sample (n,), as RTAMT's discrete-time offline interpreter gives it."""
+    kind = type(node).__name__
+    children = _children(node)
+
+    def sub(k: int) -> np.ndarray:
+        return _robustness(children[k], signals, n, period)
+
+    if kind == "Variable":
+        return signals[node.var]
+    if kind == "Constant":
+        return np.full(n, float(node.val))
+    if kind == "Predicate":
+        from rtamt.semantics.enumerations.comp_oper import StlComparisonOperator as Op
+
+        left, right = sub(0), sub(1)
+        op = node.operator.value
+        if op == Op.EQ.value:
+            return -np.abs(left - right)
+        if op == Op.NEQ.value:
+            return np.abs(left - right)
+        if op in (Op.LEQ.value, Op.LESS.value):
+            return right - left
+        return left - right
+    if kind in _UNARY:
+        return _UNARY[kind](sub(0))
+    if kind in _BINARY:
+        return _BINARY[kind](sub(0), sub(1))
+    if kind == "Always":
+        return np.minimum.accumulate(sub(0)[::-1])[::-1]
+    if kind == "Eventually":
+        return np.maximum.accumulate(sub(0)[::-1])[::-1]
+    if kind in ("Next", "StrongNext"):
+        return np.concatenate([sub(0)[1:], [math.inf if kind == "Next" else -math.inf]])
+    if kind == "Until":
+        left, right = sub(0), sub(1)
+        out = np.empty(n)
+        following = -math.inf
+        for i in range(n - 1, -1, -1):
+            following = max(min(left[i], following), right[i])
+            out[i] = following
+        return out
+    begin, end = _samples(node, period)
+    if kind == "TimedAlways":
+        return _window(sub(0), begin, end, math.inf).min(axis=1)
+    if kind == "TimedEventually":
+        return _window(sub(0), begin, end, -math.inf).max(axis=1)
+    # TimedUntil: max over t' in [i + begin, i + end] of min(right[t'], the least left[s] for i <= s < t')
+    left, right = sub(0), sub(1)
+    before = np.minimum.accumulate(_window(left, 0, max(end - 1, 0), math.inf), axis=1)  # row i: left[i .. i+k]
+    first = np.concatenate([np.full((n, 1), math.inf), before], axis=1)[:, begin : end + 1]  # left[i .. i+k-1]
+    return np.minimum(first, _window(right, begin, end, -math.inf)).max(axis=1)

@@ -117,7 +117,5 @@ def outcome(metrics: Mapping[str, Any], bound: float | None) -> Outcome:
 def requirements_line(results: Mapping[str, Mapping[str, Any]]) -> str:
     """One line on a run's requirements, e.g. "requirements: 1 of 2 satisfied: reach +0.0496, settle -0.012 (fails)"."""
     held = sum(1 for r in results.values() if r["satisfied"])
-    parts = [
-        f"{name} {r['robustness']:+.3g}" + ("" if r["satisfied"] else " (fails)") for name, r in results.items()
-    ]
+    parts = [f"{name} {r['robustness']:+.3g}" + ("" if r["satisfied"] else " (fails)") for name, r in results.items()]
     return f"requirements: {held} of {len(results)} satisfied: {', '.join(parts)}"

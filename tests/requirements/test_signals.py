@@ -63,3 +63,12 @@ def test_a_mujoco_runs_plant_signals_agree_with_its_own_statistics(plant):
     assert r["upright"]["robustness"] == pytest.approx(0.3 - max(m["max_roll"], m["max_pitch"]), abs=1e-12)
     assert r["grip"]["robustness"] == pytest.approx(5.0 - m["wheel_slip"]["max"], abs=1e-12)
     assert r["moves"]["satisfied"] and 0 < r["moves"]["robustness"] < 2.0
+
+
+def test_docs_list_every_signal_with_its_unit():
+    from paths import ROOT
+
+    from nlmpc_mj.requirements.signals import signals_table
+
+    text = (ROOT / "docs" / "requirements.md").read_text(encoding="utf-8")
+    assert signals_table() in text, "docs/requirements.md's signal table is out of date: paste signals_table()"

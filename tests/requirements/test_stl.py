@@ -62,3 +62,58 @@ def test_a_bad_formula_is_one_line_naming_the_problem(formula, problem):
     with pytest.raises(FormulaError) as info:
         monitor(formula, KNOWN, DT)
     assert problem in str(info.value) and "\n" not in str(info.value)
+
+
+def random_formula(rng, depth=0):
+    """A random formula over x and y: predicates, connectives, arithmetic, bounded and unbounded temporal nodes."""
+    if depth >= 3 or rng.random() < 0.25:
+        term = rng.choice(["x", "y", "abs(x)", "x + y", "2 * y", "x - y"])
+        op = rng.choice(["<", "<=", ">", ">=", "==", "!=="])
+        return f"({term} {op} {rng.normal():.3f})"
+    a, b = sorted(int(v) for v in rng.integers(0, 6, 2))
+    kind = rng.integers(0, 10)
+    f = random_formula(rng, depth + 1)
+    if kind == 0:
+        return f"not {f}"
+    if kind == 1:
+        return f"({f} and {random_formula(rng, depth + 1)})"
+    if kind == 2:
+        return f"({f} or {random_formula(rng, depth + 1)})"
+    if kind == 3:
+        return f"({f} -> {random_formula(rng, depth + 1)})"
+    if kind == 4:
+        return f"always[{a * DT:g},{b * DT:g}]({f})"
+    if kind == 5:
+        return f"eventually[{a * DT:g},{b * DT:g}]({f})"
+    if kind == 6:
+        return f"({f} until[{a * DT:g},{b * DT:g}] {random_formula(rng, depth + 1)})"
+    if kind == 7:
+        return f"always({f})"
+    if kind == 8:
+        return f"eventually({f})"
+    return f"({f} until {random_formula(rng, depth + 1)})"
+
+
+def test_the_numpy_evaluation_is_rtamts_on_random_formulas_and_signals():
+    """RTAMT's own interpreter is the reference: 300 random formulas, each on random signals of 40 samples
+    (the windows run past the end, where both pad the same way)."""
+    rng = np.random.default_rng(2)
+    t = np.arange(40) * DT
+    formulas = []
+    for _ in range(300):
+        formula = random_formula(rng)
+        m = monitor(formula, ("x", "y"), DT)
+        data = {"t": t, "x": rng.normal(size=len(t)), "y": rng.normal(size=len(t))}
+        assert m._fast, formula
+        fast, reference = m.robustness(data), m.interpreted(data)
+        assert fast == pytest.approx(reference, abs=1e-12) or fast == reference, formula
+        formulas.append(formula)
+    text = " ".join(formulas)
+    assert all(op in text for op in ("always[", "eventually[", "until[", "always(", "eventually(", " until ", "not "))
+
+
+def test_a_past_time_operator_is_evaluated_by_rtamts_interpreter():
+    m = monitor("always[1,2](once[0,1](x > 0))", ("x",), DT)
+    x = np.sin(T)
+    assert not m._fast
+    assert m.robustness(samples(x=x)) == m.interpreted(samples(x=x))

@@ -148,14 +148,15 @@ def test_a_margin_searches_where_a_requirement_fails_and_brackets_the_grids_boun
         common + '[margin]\npass_rate = 1.0\n"plant.mismatch.measurement_delay" = '
         "{ nominal = 0.0, low = 0.0, high = 0.4, resolution = 0.02 }\n"
     )
-    found = [m for m in run_margins(load_sweep(margin), Inline()) if m.direction == "+"][0]
+    found = next(m for m in run_margins(load_sweep(margin), Inline()) if m.direction == "+")
     assert not found.beyond_range and not found.fails_at_nominal
     grid = tmp_path / "g.toml"
     values = [round(0.02 * k, 2) for k in range(21)]
     grid.write_text(common + f'[grid]\n"plant.mismatch.measurement_delay" = {values}\n')
     sweep = load_sweep(grid)
     run_sweep(sweep, trials(sweep), Inline(), tmp_path / "g.csv", "none")
-    held = {r["plant.mismatch.measurement_delay"]: r["robustness.settle"] >= 0 for r in read_results(tmp_path / "g.csv")}
+    rows = read_results(tmp_path / "g.csv")
+    held = {r["plant.mismatch.measurement_delay"]: r["robustness.settle"] >= 0 for r in rows}
     first_bad = min(v for v, ok in held.items() if not ok)
     assert found.good.value < first_bad and all(held[v] for v in values if v < found.good.value)
     # bisection from [0, 0.4] evaluates 0.2, 0.1, ...: its first failing value is the grid's (0.1 s)

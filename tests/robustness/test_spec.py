@@ -312,10 +312,13 @@ def test_a_controller_is_checked_at_a_monte_carlo_draw(tmp_path):
     assert list(load_sweep(write(tmp_path, text)).controllers) == ["compensated"]
 
 
-REQUIRED = SWEEP + """
+REQUIRED = (
+    SWEEP
+    + """
 [requirements]
 settle = "always[1,2](position_error < 0.5)"
 """
+)
 
 
 def test_requirements_join_the_bases_and_the_pass_rule_applies_with_a_pass_table_or_without_requirements(tmp_path):
