@@ -23,7 +23,7 @@ import contextlib
 import functools
 import logging
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -177,7 +177,7 @@ def finite(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
-_BINARY = {
+_BINARY: dict[str, Callable[[np.ndarray, np.ndarray], np.ndarray]] = {
     "Addition": np.add,
     "Subtraction": np.subtract,
     "Multiplication": np.multiply,
@@ -189,7 +189,12 @@ _BINARY = {
     "Iff": lambda a, b: -np.abs(a - b),
     "Xor": lambda a, b: np.abs(a - b),
 }
-_UNARY = {"Abs": np.abs, "Sqrt": np.sqrt, "Exp": np.exp, "Neg": np.negative}
+_UNARY: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "Abs": np.abs,
+    "Sqrt": np.sqrt,
+    "Exp": np.exp,
+    "Neg": np.negative,
+}
 _TEMPORAL = {"Always", "Eventually", "Until", "TimedAlways", "TimedEventually", "TimedUntil", "Next", "StrongNext"}
 _LEAVES = {"Variable", "Constant", "Predicate"}
 
