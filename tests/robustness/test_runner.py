@@ -238,14 +238,16 @@ def test_a_signal_stops_the_sweep_keeping_finished_rows_and_resume_finishes_it(t
     assert sorted(r["index"] for r in final) == list(range(804))
 
 
+REQUIRED = (
+    SWEEP + '[requirements]\nnear = "always[1.8,2](position_error < 0.25)"\n[pass]\nfinal_position_error = 0.19\n'
+)
+"""The small sweep with a requirement and a [pass] rule."""
+
+
 def test_a_sweeps_requirements_are_columns_and_passing_is_satisfying_them_all(tmp_path):
     """Robustness columns equal an independent computation from the same rows' metrics, and passed follows."""
-    from sweeps import SWEEP as BASE
-
     path = tmp_path / "req.toml"
-    path.write_text(
-        BASE + '[requirements]\nnear = "always[1.8,2](position_error < 0.25)"\n[pass]\nfinal_position_error = 0.19\n'
-    )
+    path.write_text(REQUIRED)
     rows = run(load_sweep(path), Inline(), tmp_path / "r.csv")
     header = (tmp_path / "r.csv").read_text().splitlines()[0].split(",")
     assert header[-2:] == ["robustness.pass", "robustness.near"]
@@ -255,3 +257,14 @@ def test_a_sweeps_requirements_are_columns_and_passing_is_satisfying_them_all(tm
         assert r["robustness.near"] <= 0.25 - r["final_position_error"] + 1e-12
         assert r["passed"] is (r["robustness.pass"] >= 0 and r["robustness.near"] >= 0)
     assert {r["passed"] for r in rows} == {True, False}  # both outcomes occur in this small sweep
+
+
+def test_a_sweeps_requirements_on_a_dask_cluster_are_those_of_a_local_run(dask_cluster, tmp_path):
+    path = tmp_path / "req.toml"
+    path.write_text(REQUIRED)
+    sweep = load_sweep(path)
+    local = run(sweep, Inline(), tmp_path / "local.csv")
+    with executor(1, dask_cluster.scheduler_address) as pool:
+        remote = run(sweep, pool, tmp_path / "dask.csv")
+    assert comparable(remote) == comparable(local)
+    assert all(isinstance(r["robustness.near"], float) for r in remote)
