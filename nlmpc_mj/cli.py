@@ -189,7 +189,9 @@ def _sweep(args: argparse.Namespace) -> int:
     every = trials(sweep)
     if not every:
         raise ConfigError(
-            str(args.sweep), "grid", "no [grid] or [montecarlo] trials; for [margin] use 'nlmpc-mj margin'"
+            str(args.sweep),
+            "grid",
+            "no [grid] or [montecarlo] trials; for [margin] use 'nlmpc-mj margin', for [search] 'nlmpc-mj falsify'",
         )
     results = out / "results.csv"
     if results.exists() and not args.resume:
