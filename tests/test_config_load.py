@@ -189,7 +189,7 @@ def test_unknown_top_level_key_lists_the_tables_too():
     assert info.value.key == "bogus"
     assert info.value.problem == (
         "unknown key; valid keys: controller, description, duration, estimator, initial_input, initial_state, name, "
-        "plant, reference, seed"
+        "plant, reference, requirements, seed"
     )
 
 
