@@ -122,6 +122,23 @@ def _parser() -> argparse.ArgumentParser:
             )
         sp.set_defaults(func=_sweep if name == "sweep" else _margin)
 
+    fal = sub.add_parser("falsify", help="search a sweep file's box for a run that violates a requirement")
+    fal.add_argument("sweep", type=resolve_sweep, help="the sweep TOML file, or a shipped one's name (nlmpc-mj list)")
+    fal.add_argument("--budget", type=int, default=200, help="simulations per controller, at most (default 200)")
+    fal.add_argument("--optimizer", default="cmaes", help="random, cmaes or tpe (default cmaes)")
+    fal.add_argument("--seed", type=int, default=0, help="the optimiser's seed (default 0)")
+    fal.add_argument(
+        "--nearest-budget",
+        type=int,
+        default=100,
+        help="simulations per falsified controller for the nearest failure; 0: none (default 100)",
+    )
+    fal.add_argument("--controllers", metavar="A,B", help="the controllers to search (default: every one)")
+    fal.add_argument("--out", type=Path, help="output directory (default: runs/<sweep-name>_falsify/)")
+    fal.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local worker processes (default: cores)")
+    fal.add_argument("--cluster", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://127.0.0.1:8786")
+    fal.set_defaults(func=_falsify)
+
     fid = sub.add_parser("fidelity", help="open-loop drift of the MuJoCo robot against the exact unicycle")
     fid.add_argument("--out", type=Path, default=Path("runs/fidelity"), help="output directory")
     fid.add_argument(
@@ -258,6 +275,40 @@ def _margin(args: argparse.Namespace) -> int:
     if status:
         print(exit_message(margins), file=sys.stderr)
     return status
+
+
+def _falsify(args: argparse.Namespace) -> int:
+    from nlmpc_mj.falsification.command import Settings, checked, run_falsify
+    from nlmpc_mj.outputs.files import prepare_output_dir
+    from nlmpc_mj.robustness.runner import executor
+    from nlmpc_mj.robustness.spec import load_sweep
+
+    sweep = load_sweep(args.sweep)
+    if args.workers < 1:
+        raise ConfigError("--workers", "", f"must be >= 1, got {args.workers}")
+    chosen = tuple(n.strip() for n in args.controllers.split(",")) if args.controllers else ()
+    settings = Settings(args.optimizer, args.budget, args.seed, args.nearest_budget, chosen)
+    checked(sweep, settings)  # every setting before anything runs or is written
+    out = prepare_output_dir(args.out if args.out is not None else Path("runs") / f"{sweep.name}_falsify")
+    # the command without --workers, --cluster and --out: falsify.json is the same on any pool
+    command = (
+        f"nlmpc-mj falsify {args.sweep} --optimizer {settings.optimizer} --budget {settings.budget} "
+        f"--seed {settings.seed} --nearest-budget {settings.nearest_budget}"
+        + (f" --controllers {','.join(chosen)}" if chosen else "")
+    )
+    with executor(args.workers, args.cluster) as pool:
+        reports = run_falsify(sweep, settings, pool, out, command)
+    for report in reports:
+        r = report.result
+        if r.falsified:
+            near = report.nearest
+            nearest = "" if near is None else f"; nearest failure at distance {near.distance:.3g} (range units)"
+            replay = "" if report.replayed else " (WARNING: its replay differed)"
+            print(f"{r.controller}: falsified in {r.simulations} simulations{replay}{nearest}")
+        else:
+            print(f"{r.controller}: not falsified in {r.simulations} simulations")
+    print(f"wrote {out}/falsify.json")
+    return 0
 
 
 def _fidelity(args: argparse.Namespace) -> int:

@@ -1,0 +1,141 @@
+"""The work of ``nlmpc-mj falsify``: for each controller, the search, then (when it falsified) the nearest failure
+and the counterexample replayed with its recording; then every output, written once everything has run."""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import Executor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from nlmpc_mj.errors import ConfigError
+from nlmpc_mj.falsification.evaluate import evaluate, point_config
+from nlmpc_mj.falsification.experiment import experiment_toml
+from nlmpc_mj.falsification.nearest import DEFAULT_NEAREST_BUDGET, nearest_failure
+from nlmpc_mj.falsification.optimizers import make_optimizer
+from nlmpc_mj.falsification.outputs import (
+    COUNTEREXAMPLE,
+    NEAREST,
+    RECORDING,
+    ControllerReport,
+    falsify_figure,
+    falsify_json,
+)
+from nlmpc_mj.falsification.search import DEFAULT_BUDGET, falsify
+from nlmpc_mj.falsification.space import Space, search_space
+from nlmpc_mj.outputs.files import write_atomic
+from nlmpc_mj.robustness.spec import Sweep
+
+
+@dataclass(frozen=True)
+class Settings:
+    """How to search (the command's options).
+
+    Attributes:
+        optimizer: "random", "cmaes" or "tpe".
+        budget: Simulations per controller to the first counterexample, at most.
+        seed: The optimiser's seed.
+        nearest_budget: Simulations per falsified controller for the nearest failure (0: none).
+        controllers: The controllers to search, in order (default: every one of the sweep's).
+    """
+
+    optimizer: str = "cmaes"
+    budget: int = DEFAULT_BUDGET
+    seed: int = 0
+    nearest_budget: int = DEFAULT_NEAREST_BUDGET
+    controllers: tuple[str, ...] = ()
+
+
+def checked(sweep: Sweep, settings: Settings) -> tuple[Space, list[str]]:
+    """The box and the controllers to search, every setting checked before any simulation.
+
+    Raises:
+        ConfigError: a bad box, budget, nearest budget, optimiser or controller name.
+    """
+    space = search_space(sweep)
+    if settings.budget < 1:
+        raise ConfigError("--budget", "", f"must be >= 1, got {settings.budget}")
+    if settings.nearest_budget < 0:
+        raise ConfigError("--nearest-budget", "", f"must be >= 0, got {settings.nearest_budget}")
+    make_optimizer(settings.optimizer, space.size, settings.seed)  # an unknown name fails here
+    names = list(settings.controllers) or list(sweep.controllers)
+    unknown = [n for n in names if n not in sweep.controllers]
+    if unknown:
+        raise ConfigError(
+            "--controllers", "", f"no controller {unknown[0]!r} in the sweep; valid: {', '.join(sweep.controllers)}"
+        )
+    return space, names
+
+
+def run_falsify(
+    sweep: Sweep, settings: Settings, pool: Executor | Any, out: Path, command: str
+) -> list[ControllerReport]:
+    """Search every controller, then write falsify.json, falsify.png and each falsified controller's
+    DIR/<controller>/ counterexample.toml, counterexample.rrd and nearest.toml.
+
+    Args:
+        sweep: The loaded sweep.
+        settings: How to search.
+        pool: The executor every simulation runs on.
+        out: The output directory (checked writable by the caller; made when the first file is written).
+        command: The command line, recorded in falsify.json.
+    """
+    space, names = checked(sweep, settings)
+    reports = []
+    for controller in names:
+        result = falsify(sweep, controller, settings.optimizer, settings.budget, settings.seed, pool, space)
+        example = result.counterexample
+        if example is None:
+            reports.append(ControllerReport(result))
+            continue
+        nearest = None
+        if settings.nearest_budget > 0:
+            point = result.points[-1]
+            nearest = nearest_failure(
+                sweep, controller, space, point, example, pool, settings.nearest_budget, settings.seed
+            )
+        folder = out / controller
+        folder.mkdir(parents=True, exist_ok=True)
+        partial = folder / f".{RECORDING}.tmp"
+        (replay,) = evaluate(sweep, controller, [example.values], pool, [str(partial)])
+        same = replay.requirements == example.requirements and replay.row.get("final_position_error") == (
+            example.row.get("final_position_error")
+        )
+        if partial.exists():
+            os.replace(partial, folder / RECORDING)
+        reports.append(ControllerReport(result, nearest, same))
+    _write(sweep, space, settings, reports, out, command)
+    return reports
+
+
+def _write(
+    sweep: Sweep, space: Space, settings: Settings, reports: list[ControllerReport], out: Path, command: str
+) -> None:
+    for report in reports:
+        r = report.result
+        if r.counterexample is None:
+            continue
+        folder = out / r.controller
+        found = [("counterexample", COUNTEREXAMPLE, r.counterexample)]
+        if report.nearest is not None:
+            found.append(("nearest failure", NEAREST, report.nearest.evaluation))
+        for what, name, e in found:
+            config = point_config(sweep, r.controller, e.values)
+            assert not isinstance(config, ConfigError), "a point that ran has a valid config"
+            header = (
+                f"The {what} of {r.controller} found by: {command}\n"
+                f"robustness {e.robustness} ({', '.join(f'{k} {v}' for k, v in e.requirements.items())}); "
+                f"values: {e.values}\nRun it: nlmpc-mj run {name}"
+            )
+            title = f"{sweep.name}_{r.controller}_{name.removesuffix('.toml')}"
+            text = experiment_toml(config, title, f"The {what} of {r.controller} in {sweep.name}.", header)
+            write_atomic(folder / name, text.encode())
+    options = {
+        "optimizer": settings.optimizer,
+        "seed": settings.seed,
+        "budget": settings.budget,
+        "nearest_budget": settings.nearest_budget,
+    }
+    write_atomic(out / "falsify.png", falsify_figure(sweep, reports))
+    write_atomic(out / "falsify.json", falsify_json(sweep, space, reports, options, command))

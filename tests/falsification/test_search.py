@@ -1,0 +1,72 @@
+"""The search loop on the still problem (analytic robustness): the count to the first counterexample, the
+counterexample's robustness, failed evaluations, and the budget."""
+
+import math
+
+import numpy as np
+import pytest
+from falsify_problems import BOUND, robustness
+
+from nlmpc_mj.errors import ConfigError
+from nlmpc_mj.falsification import falsify
+from nlmpc_mj.falsification.evaluate import Evaluation
+from nlmpc_mj.falsification.optimizers import RANDOM_GENERATION
+from nlmpc_mj.falsification.search import penalised
+
+
+def replay(seed: int, budget: int) -> np.ndarray:
+    """The random optimiser's draws, replayed independently: numpy's Generator, 3 uniforms per point."""
+    generations = -(-budget // RANDOM_GENERATION)
+    return np.random.default_rng(seed).uniform(0.0, 1.0, (generations * RANDOM_GENERATION, 3))[:budget]
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_random_search_stops_at_the_first_draw_outside_the_circle(still, pool, seed):
+    draws = replay(seed, 100)
+    first = next(i for i, u in enumerate(draws) if robustness(u) < 0)
+    result = falsify(still, "still", "random", 100, seed, pool)
+    assert result.falsified and result.simulations == first + 1
+    example = result.counterexample
+    assert example.robustness == pytest.approx(robustness(draws[first]), abs=1e-12)
+    analytic = [robustness(u) for u in draws[: first + 1]]
+    assert [e.robustness for e in result.history] == pytest.approx(analytic, abs=1e-12)
+    assert result.best is example and result.lowest[-1] == example.robustness
+
+
+def test_a_search_without_a_counterexample_runs_its_budget(still, pool):
+    """A box inside the circle: every start passes; the count is the budget (not a multiple of a generation)."""
+    from nlmpc_mj.falsification.space import search_space
+
+    space = search_space(still)
+    inner = [d.__class__(d.name, d.key, d.index, -0.5, 0.5, d.nominal) if d.index < 2 else d for d in space.dimensions]
+    box = space.__class__(tuple(inner), space.origin)
+    result = falsify(still, "still", "cmaes", 13, 0, pool, box)
+    assert not result.falsified and result.simulations == 13 == len(result.history)
+    assert min(e.robustness for e in result.history) >= BOUND - math.hypot(0.5, 0.5) - 1e-12
+
+
+def test_a_raising_run_is_a_failed_evaluation_never_a_counterexample(still, pool):
+    """The controller raises exactly where the start would fail: no counterexample, and every draw outside
+    the circle is a failed evaluation with its reason."""
+    budget = 24
+    draws = replay(4, budget)
+    outside = [i for i, u in enumerate(draws) if robustness(u) < 0]
+    assert outside, "the replay must reach outside the circle for the test to mean anything"
+    result = falsify(still, "raises", "random", budget, 4, pool)
+    assert not result.falsified and result.simulations == budget
+    assert [i for i, _ in result.failed_evaluations] == outside
+    assert all(e.status == "error" and "outside the circle" in e.reason for _, e in result.failed_evaluations)
+
+
+def test_a_failed_evaluation_is_told_the_highest_robustness_seen():
+    ok = [Evaluation({}, "completed", 0.2, {"pass": 0.2}), Evaluation({}, "completed", 0.7, {"pass": 0.7})]
+    lost = Evaluation({}, "error", None, reason="boom")
+    assert penalised([ok[0], lost], ok) == [0.2, 0.7]
+    assert penalised([lost], []) == [1.0]
+
+
+def test_a_budget_below_one_or_an_unknown_controller_is_a_config_error(still, pool):
+    with pytest.raises(ConfigError, match="budget"):
+        falsify(still, "still", "random", 0, 0, pool)
+    with pytest.raises(ConfigError, match="valid: still, raises"):
+        falsify(still, "nope", "random", 5, 0, pool)
