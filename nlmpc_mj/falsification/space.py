@@ -230,7 +230,8 @@ def _check_key(sweep: Sweep, key: str, low: np.ndarray, high: np.ndarray, where:
         except ConfigError as exc:
             detail = exc.key if exc.key and exc.key not in linked(key) else ""
             problem = f"{detail}: {exc.problem}" if detail else exc.problem
-            raise ConfigError(source, where, f"at {value}: {problem}") from None
+            at = "" if exc.problem.startswith("unknown key") else f"at {value}: "  # any value of it is unknown
+            raise ConfigError(source, where, f"{at}{problem}") from None
 
 
 def _dimensions(
