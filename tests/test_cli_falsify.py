@@ -102,6 +102,8 @@ def test_falsify_json_is_the_same_on_1_and_2_workers(tmp_path, optimizer):
         (("high = [1.0, 1.0, 3.0]", "high = [1.0, -1.0, 3.0]"), [], "search.initial_state: empty range"),
         (("high = [1.0, 1.0, 3.0]", "high = [1.0, -2.0, 3.0]"), [], "search.initial_state: inverted range"),
         (("initial_state = {", '"plant.mismatch.nope" = { low = 0.0, high = 1.0 }\nx = {'), [], "unknown key"),
+        (("[search]", '[requirements]\nbad = "always[0,0.4](position_error <"\n[search]'), [], "requirements.bad"),
+        (("[search]", '[requirements]\nodd = "always[0,0.4](nonsense < 1.0)"\n[search]'), [], "requirements.odd"),
         (None, ["--budget", "0"], "--budget: must be >= 1"),
         (None, ["--optimizer", "annealing"], "valid: random, cmaes, tpe"),
         (None, ["--controllers", "still,other"], "no controller 'other'"),

@@ -25,7 +25,7 @@ from nlmpc_mj.falsification.outputs import (
 from nlmpc_mj.falsification.search import DEFAULT_BUDGET, falsify
 from nlmpc_mj.falsification.space import Space, search_space
 from nlmpc_mj.outputs.files import write_atomic
-from nlmpc_mj.robustness.spec import Sweep
+from nlmpc_mj.robustness.spec import Sweep, requirement_names
 
 
 @dataclass(frozen=True)
@@ -51,9 +51,11 @@ def checked(sweep: Sweep, settings: Settings) -> tuple[Space, list[str]]:
     """The box and the controllers to search, every setting checked before any simulation.
 
     Raises:
-        ConfigError: a bad box, budget, nearest budget, optimiser or controller name.
+        ConfigError: a bad box, no requirement, a bad budget, nearest budget, optimiser or controller name.
     """
     space = search_space(sweep)
+    if not requirement_names(sweep):
+        raise ConfigError(str(sweep.source), "requirements", "no requirement to falsify: give [requirements] or [pass]")
     if settings.budget < 1:
         raise ConfigError("--budget", "", f"must be >= 1, got {settings.budget}")
     if settings.nearest_budget < 0:

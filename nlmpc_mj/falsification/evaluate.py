@@ -19,8 +19,9 @@ import numpy as np
 
 from nlmpc_mj.config.schema import ExperimentConfig
 from nlmpc_mj.errors import ConfigError
+from nlmpc_mj.requirements import column
 from nlmpc_mj.robustness.runner import RESULT_STATUSES, Crash, Failure, run_tasks, run_trial
-from nlmpc_mj.robustness.spec import Sweep, linked, trial_config
+from nlmpc_mj.robustness.spec import Sweep, linked, pass_bound, requirement_names, trial_config
 
 SEED_KEY = (5,)
 """The spawn key of the search's simulation seed under the sweep's seed (the sweep's trials use 0 to 4)."""
@@ -36,6 +37,8 @@ class Evaluation:
         robustness: The minimum robustness over the requirements (positive: every requirement satisfied by at
             least that much; negative: some requirement violated; -inf: a run that did not complete, under the
             pass rule), or None for a failed evaluation (no result: it raised, or its worker died).
+        passed: The run's verdict: it completed and every requirement is satisfied (None for a failed
+            evaluation).
         requirements: Each requirement's robustness (empty for a failed evaluation).
         reason: Why the run ended early or has no result ("" if it completed).
         row: The run's results.csv row (:func:`~nlmpc_mj.robustness.runner.run_trial`).
@@ -44,6 +47,7 @@ class Evaluation:
     values: dict[str, Any]
     status: str
     robustness: float | None
+    passed: bool | None = None
     requirements: dict[str, float] = field(default_factory=dict)
     reason: str = ""
     row: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
@@ -55,8 +59,9 @@ class Evaluation:
 
     @property
     def falsifies(self) -> bool:
-        """A counterexample: some requirement is violated (robustness < 0)."""
-        return self.robustness is not None and self.robustness < 0
+        """A counterexample: a run with a result that does not pass (some requirement violated, robustness < 0;
+        or, rarely, a run that did not complete although its formulas hold)."""
+        return self.robustness is not None and (self.robustness < 0 or self.passed is False)
 
 
 def simulation_seed(sweep: Sweep) -> int:
@@ -80,16 +85,10 @@ def point_config(sweep: Sweep, controller: str, values: Mapping[str, Any]) -> Ex
 
 
 def requirement_robustness(sweep: Sweep, row: Mapping[str, Any]) -> dict[str, float]:
-    """Each requirement's robustness in a finished run's row.
-
-    Until the requirements land, the one requirement is the sweep's pass rule, ``pass``: the bound minus the
-    final position error [m], or -inf for a run that did not complete (or tipped).
-    """
-    error = row.get("final_position_error")
-    completed = row.get("status") == "completed" and not row.get("tipped", False)
-    if not (completed and isinstance(error, int | float) and math.isfinite(error)):
-        return {"pass": -math.inf}
-    return {"pass": sweep.criterion.final_position_error - float(error)}
+    """Each requirement's robustness in a finished run's row (:func:`~nlmpc_mj.robustness.spec.requirement_names`:
+    the pass rule ``pass`` where it applies, bound minus final position error [m] or -inf for a run that did not
+    complete; then each formula's, in its predicates' unit)."""
+    return {name: float(row[column(name)]) for name in requirement_names(sweep)}
 
 
 def evaluate(
@@ -120,7 +119,7 @@ def evaluate(
     tasks = []
     for i, values in enumerate(points):
         trial = {"index": i, "controller": controller, "level": "falsify", "seed": seed, "params": {}}
-        args = (str(sweep.base), point_config(sweep, controller, values), trial, sweep.criterion.final_position_error)
+        args = (str(sweep.base), point_config(sweep, controller, values), trial, pass_bound(sweep))
         tasks.append((i, run_trial, (*args, rrd[i])))
     out: dict[int, Evaluation] = {}
     for i, outcome in run_tasks(pool, tasks):
@@ -137,5 +136,6 @@ def _evaluation(sweep: Sweep, values: dict[str, Any], outcome: Any) -> Evaluatio
     if status not in RESULT_STATUSES:
         return Evaluation(values, status, None, reason=str(row.get("error") or row.get("failure_reason") or status))
     requirements = requirement_robustness(sweep, row)
-    robustness = min(requirements.values())
-    return Evaluation(values, status, robustness, requirements, str(row.get("failure_reason") or ""), row)
+    robustness = min(requirements.values(), default=math.inf)
+    reason = str(row.get("failure_reason") or "")
+    return Evaluation(values, status, robustness, bool(row.get("passed")), requirements, reason, row)

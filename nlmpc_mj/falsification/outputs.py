@@ -14,7 +14,7 @@ from nlmpc_mj.falsification.evaluate import Evaluation, simulation_seed
 from nlmpc_mj.falsification.nearest import Nearest
 from nlmpc_mj.falsification.search import FalsifyResult
 from nlmpc_mj.falsification.space import Space
-from nlmpc_mj.robustness.spec import Sweep
+from nlmpc_mj.robustness.spec import Sweep, requirement_names
 
 COUNTEREXAMPLE = "counterexample.toml"
 RECORDING = "counterexample.rrd"
@@ -51,7 +51,7 @@ def falsify_json(
         "sweep": sweep.name,
         **settings,
         "simulation_seed": simulation_seed(sweep),
-        "requirements": sorted({n for r in reports for e in r.result.history for n in e.requirements}),
+        "requirements": requirement_names(sweep),
         "space": {
             "origin": space.origin,
             **({"normal_std": space.normal_std} if space.origin == "montecarlo" else {}),

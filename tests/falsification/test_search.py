@@ -5,13 +5,14 @@ import math
 
 import numpy as np
 import pytest
-from falsify_problems import BOUND, robustness
+from falsify_problems import BOUND, SWEEP, robustness, start, write_problem
 
 from nlmpc_mj.errors import ConfigError
 from nlmpc_mj.falsification import falsify
 from nlmpc_mj.falsification.evaluate import Evaluation
 from nlmpc_mj.falsification.optimizers import RANDOM_GENERATION
 from nlmpc_mj.falsification.search import penalised
+from nlmpc_mj.robustness.spec import load_sweep, requirement_names
 
 
 def replay(seed: int, budget: int) -> np.ndarray:
@@ -59,7 +60,7 @@ def test_a_raising_run_is_a_failed_evaluation_never_a_counterexample(still, pool
 
 
 def test_a_failed_evaluation_is_told_the_highest_robustness_seen():
-    ok = [Evaluation({}, "completed", 0.2, {"pass": 0.2}), Evaluation({}, "completed", 0.7, {"pass": 0.7})]
+    ok = [Evaluation({}, "completed", r, requirements={"pass": r}) for r in (0.2, 0.7)]
     lost = Evaluation({}, "error", None, reason="boom")
     assert penalised([ok[0], lost], ok) == [0.2, 0.7]
     assert penalised([lost], []) == [1.0]
@@ -70,3 +71,20 @@ def test_a_budget_below_one_or_an_unknown_controller_is_a_config_error(still, po
         falsify(still, "still", "random", 0, 0, pool)
     with pytest.raises(ConfigError, match="valid: still, raises"):
         falsify(still, "nope", "random", 5, 0, pool)
+
+
+def test_an_stl_requirement_is_the_objective(tmp_path, pool):
+    """A formula instead of the pass rule: the still robot's position error is its initial distance throughout,
+    so ``always[0,0.4](position_error < 1.0)`` has robustness 1 - sqrt(x0^2 + y0^2) [m]; the random search stops
+    at the first draw outside the unit circle."""
+    text = SWEEP.replace(f"[pass]\nfinal_position_error = {BOUND}\n", "").replace(
+        "[search]", '[requirements]\nnear = "always[0,0.4](position_error < 1.0)"\n[search]'
+    )
+    sweep = load_sweep(write_problem(tmp_path, text))
+    assert requirement_names(sweep) == ["near"]
+    draws = replay(2, 60)
+    distance = [float(np.hypot(*start(u)[:2])) for u in draws]
+    first = next(i for i, d in enumerate(distance) if d > 1.0)
+    result = falsify(sweep, "still", "random", 60, 2, pool)
+    assert result.simulations == first + 1 and list(result.counterexample.requirements) == ["near"]
+    assert [e.robustness for e in result.history] == pytest.approx([1.0 - d for d in distance[: first + 1]], abs=1e-9)
