@@ -89,11 +89,13 @@ def test_falsify_json_is_the_same_on_1_and_2_workers(tmp_path, optimizer):
     texts = []
     for workers in (1, 2):
         out = tmp_path / f"w{workers}"
-        args = ["--optimizer", optimizer, "--seed", "3", "--budget", "30", "--nearest-budget", "12"]
+        args = ["--optimizer", optimizer, "--seed", "2", "--budget", "40", "--nearest-budget", "12"]
+        args += ["--controllers", "still,raises"]
         assert falsify(problem, out, *args, "--workers", str(workers)) == 0
         texts.append((out / "falsify.json").read_text())
     assert texts[0] == texts[1]
-    assert json.loads(texts[0])["controllers"]["raises"]["falsified"] is False
+    found = json.loads(texts[0])["controllers"]
+    assert found["still"]["falsified"] is True and found["raises"]["falsified"] is False
 
 
 @pytest.mark.parametrize(

@@ -3,7 +3,8 @@
 The ``still`` plug-in commands zero velocities: on the exact kinematic plant the robot stays where it starts,
 so its final position error is its initial distance to the goal (the origin), sqrt(x0^2 + y0^2), and the
 pass rule's robustness is ``BOUND - sqrt(x0^2 + y0^2)``: a start fails exactly outside the circle of radius
-``BOUND``. ``raises_outside`` is the same robot whose controller raises wherever that start would fail.
+``BOUND``. ``RaisesOutside`` is the same robot whose controller raises wherever that start would fail, and
+``DiesOutside`` one that kills its worker process there.
 """
 
 from pathlib import Path
@@ -20,6 +21,19 @@ class Still:
 
     def compute(self, t, state):
         return np.zeros(2), None
+
+
+class DiesOutside(Still):
+    def __init__(self, config, reference, bound=1.0):
+        super().__init__(config, reference)
+        self.bound = bound
+
+    def compute(self, t, state):
+        if np.hypot(state[0], state[1]) > self.bound:
+            import os
+
+            os._exit(3)  # the worker process dies under the run
+        return super().compute(t, state)
 
 
 class RaisesOutside(Still):
@@ -46,6 +60,7 @@ set = {{ duration = 0.4, initial_input = [0.0, 0.0] }}
 [controllers]
 still = {{ "controller.type" = "still:Still" }}
 raises = {{ "controller.type" = "still:RaisesOutside", "controller.params" = {{ bound = {BOUND} }} }}
+dies = {{ "controller.type" = "still:DiesOutside", "controller.params" = {{ bound = {BOUND} }} }}
 [pass]
 final_position_error = {BOUND}
 [search]

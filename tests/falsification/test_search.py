@@ -12,6 +12,7 @@ from nlmpc_mj.falsification import falsify
 from nlmpc_mj.falsification.evaluate import Evaluation
 from nlmpc_mj.falsification.optimizers import RANDOM_GENERATION
 from nlmpc_mj.falsification.search import penalised
+from nlmpc_mj.robustness.runner import executor
 from nlmpc_mj.robustness.spec import load_sweep, requirement_names
 
 
@@ -59,6 +60,16 @@ def test_a_raising_run_is_a_failed_evaluation_never_a_counterexample(still, pool
     assert all(e.status == "error" and "outside the circle" in e.reason for _, e in result.failed_evaluations)
 
 
+def test_a_run_that_kills_its_worker_is_a_crashed_evaluation_never_a_counterexample(still, pool):
+    """The worker dies exactly where the start would fail: rerun alone, it dies again; the search goes on."""
+    budget = 24
+    outside = [i for i, u in enumerate(replay(4, budget)) if robustness(u) < 0]
+    result = falsify(still, "dies", "random", budget, 4, pool)
+    assert not result.falsified and result.simulations == budget
+    assert [i for i, _ in result.failed_evaluations] == outside
+    assert all(e.status == "crashed" and "status 3" in e.reason for _, e in result.failed_evaluations)
+
+
 def test_a_failed_evaluation_is_told_the_highest_robustness_seen():
     ok = [Evaluation({}, "completed", r, requirements={"pass": r}) for r in (0.2, 0.7)]
     lost = Evaluation({}, "error", None, reason="boom")
@@ -69,7 +80,7 @@ def test_a_failed_evaluation_is_told_the_highest_robustness_seen():
 def test_a_budget_below_one_or_an_unknown_controller_is_a_config_error(still, pool):
     with pytest.raises(ConfigError, match="budget"):
         falsify(still, "still", "random", 0, 0, pool)
-    with pytest.raises(ConfigError, match="valid: still, raises"):
+    with pytest.raises(ConfigError, match="valid: still, raises, dies"):
         falsify(still, "nope", "random", 5, 0, pool)
 
 
@@ -88,3 +99,26 @@ def test_an_stl_requirement_is_the_objective(tmp_path, pool):
     result = falsify(sweep, "still", "random", 60, 2, pool)
     assert result.simulations == first + 1 and list(result.counterexample.requirements) == ["near"]
     assert [e.robustness for e in result.history] == pytest.approx([1.0 - d for d in distance[: first + 1]], abs=1e-9)
+
+
+def test_a_montecarlo_table_is_searched_as_its_box(tmp_path, pool):
+    """The same box given as [montecarlo.keys] uniforms (a sweep file as it is): the same search, point for point."""
+    text = SWEEP.split("[search]")[0] + (
+        "[montecarlo]\ntrials = 1\n[montecarlo.keys]\n"
+        '"initial_state" = { dist = "uniform", low = [-1.0, -1.0, -3.0], high = [1.0, 1.0, 3.0] }\n'
+    )
+    montecarlo = load_sweep(write_problem(tmp_path / "mc", text))
+    searched = load_sweep(write_problem(tmp_path / "search"))
+    a, b = (falsify(s, "still", "random", 40, 3, pool) for s in (montecarlo, searched))
+    assert a.simulations == b.simulations and a.points == b.points
+    assert [e.robustness for e in a.history] == [e.robustness for e in b.history]
+
+
+def test_a_search_on_a_dask_cluster_is_the_search_on_local_workers(still, pool):
+    distributed = pytest.importorskip("distributed")
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
+    with cluster, executor(1, cluster.scheduler_address) as dask:
+        on_dask = falsify(still, "still", "cmaes", 40, 1, dask)
+    local = falsify(still, "still", "cmaes", 40, 1, pool)
+    assert on_dask.falsified and on_dask.points == local.points
+    assert [e.robustness for e in on_dask.history] == [e.robustness for e in local.history]
