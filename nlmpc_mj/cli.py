@@ -278,7 +278,7 @@ def _margin(args: argparse.Namespace) -> int:
 
 
 def _falsify(args: argparse.Namespace) -> int:
-    from nlmpc_mj.falsification.command import Settings, checked, run_falsify
+    from nlmpc_mj.falsification.command import Settings, checked, exit_message, exit_status, run_falsify
     from nlmpc_mj.outputs.files import prepare_output_dir
     from nlmpc_mj.robustness.runner import executor
     from nlmpc_mj.robustness.spec import load_sweep
@@ -304,11 +304,18 @@ def _falsify(args: argparse.Namespace) -> int:
             near = report.nearest
             nearest = "" if near is None else f"; nearest failure at distance {near.distance:.3g} (range units)"
             replay = "" if report.replayed else " (WARNING: its replay differed)"
-            print(f"{r.controller}: falsified in {r.simulations} simulations{replay}{nearest}")
+            print(f"{r.controller}: falsified in {_count(r.simulations)}{replay}{nearest}")
         else:
-            print(f"{r.controller}: not falsified in {r.simulations} simulations")
+            print(f"{r.controller}: not falsified in {_count(r.simulations)}")
     print(f"wrote {out}/falsify.json")
-    return 0
+    line = exit_message(reports)
+    if line:  # simulations without a result: recorded, never counterexamples; exit 3 as a sweep's
+        print(line, file=sys.stderr)
+    return exit_status(reports)
+
+
+def _count(simulations: int) -> str:
+    return f"{simulations} simulation{'' if simulations == 1 else 's'}"
 
 
 def _fidelity(args: argparse.Namespace) -> int:

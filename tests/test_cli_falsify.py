@@ -84,18 +84,21 @@ def test_counterexample_toml_loads_as_the_searched_config(tmp_path):
 
 
 @pytest.mark.parametrize("optimizer", ["random", "cmaes", "tpe"])
-def test_falsify_json_is_the_same_on_1_and_2_workers(tmp_path, optimizer):
+def test_falsify_json_is_the_same_on_1_and_2_workers(tmp_path, capsys, optimizer):
     problem = write_problem(tmp_path / "p")
     texts = []
     for workers in (1, 2):
         out = tmp_path / f"w{workers}"
         args = ["--optimizer", optimizer, "--seed", "2", "--budget", "40", "--nearest-budget", "12"]
         args += ["--controllers", "still,raises"]
-        assert falsify(problem, out, *args, "--workers", str(workers)) == 0
+        assert falsify(problem, out, *args, "--workers", str(workers)) == 3  # raises' runs: no result
         texts.append((out / "falsify.json").read_text())
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "simulations have no result" in err and "outside the circle" in err
     assert texts[0] == texts[1]
     found = json.loads(texts[0])["controllers"]
     assert found["still"]["falsified"] is True and found["raises"]["falsified"] is False
+    assert found["raises"]["failed_evaluations"] and found["still"]["failed_evaluations"] == []
 
 
 @pytest.mark.parametrize(

@@ -25,6 +25,7 @@ from nlmpc_mj.falsification.outputs import (
 from nlmpc_mj.falsification.search import DEFAULT_BUDGET, falsify
 from nlmpc_mj.falsification.space import Space, search_space
 from nlmpc_mj.outputs.files import write_atomic
+from nlmpc_mj.robustness.runner import EXIT_INCOMPLETE
 from nlmpc_mj.robustness.spec import Sweep, requirement_names
 
 
@@ -141,3 +142,22 @@ def _write(
     }
     write_atomic(out / "falsify.png", falsify_figure(sweep, reports))
     write_atomic(out / "falsify.json", falsify_json(sweep, space, reports, options, command))
+
+
+def exit_status(reports: list[ControllerReport]) -> int:
+    """The falsify command's exit status: 0 if every simulation ran to a result (falsified or not), else
+    :data:`~nlmpc_mj.robustness.runner.EXIT_INCOMPLETE` (3): some run raised or killed its worker twice."""
+    return EXIT_INCOMPLETE if any(r.result.failed_evaluations for r in reports) else 0
+
+
+def exit_message(reports: list[ControllerReport]) -> str:
+    """One line for stderr on the simulations without a result ("" if none)."""
+    lost = [(r.result.controller, i, e) for r in reports for i, e in r.result.failed_evaluations]
+    if not lost:
+        return ""
+    total = sum(r.result.simulations for r in reports)
+    controller, i, e = lost[0]
+    return (
+        f"{len(lost)} of {total} simulations have no result (failed evaluations, never counterexamples; in "
+        f"falsify.json); first: {controller} simulation {i + 1}: {e.status}: {e.reason}"
+    )

@@ -133,7 +133,8 @@ def falsify_figure(sweep: Sweep, reports: list[ControllerReport]) -> bytes:
         r = report.result
         lowest = np.array([v if math.isfinite(v) else (foot if v < 0 else np.nan) for v in r.lowest])
         x = np.arange(1, len(lowest) + 1)
-        ax.step(x, lowest, where="post", color=f"C{j}", label=f"{r.controller} ({r.simulations} simulations)")
+        label = f"{r.controller} ({r.simulations} simulation{'' if r.simulations == 1 else 's'})"
+        ax.step(x, lowest, where="post", color=f"C{j}", label=label)
         if r.falsified:
             ax.plot([x[-1]], [lowest[-1]], "x", color=f"C{j}", ms=10, mew=2)
     ax.axhline(0.0, color="k", lw=0.8)
