@@ -3,6 +3,7 @@ and the counterexample replayed with its recording; then every output, written o
 
 from __future__ import annotations
 
+import contextlib
 import os
 from concurrent.futures import Executor
 from dataclasses import dataclass
@@ -86,30 +87,52 @@ def run_falsify(
     """
     space, names = checked(sweep, settings)
     reports = []
-    for controller in names:
-        result = falsify(sweep, controller, settings.optimizer, settings.budget, settings.seed, pool, space)
-        example = result.counterexample
-        if example is None:
-            reports.append(ControllerReport(result))
-            continue
-        nearest = None
-        if settings.nearest_budget > 0:
-            point = result.points[-1]
-            nearest = nearest_failure(
-                sweep, controller, space, point, example, pool, settings.nearest_budget, settings.seed
-            )
-        folder = out / controller
-        folder.mkdir(parents=True, exist_ok=True)
-        partial = folder / f".{RECORDING}.tmp"
-        (replay,) = evaluate(sweep, controller, [example.values], pool, [str(partial)])
-        same = replay.requirements == example.requirements and replay.row.get("final_position_error") == (
-            example.row.get("final_position_error")
-        )
-        if partial.exists():
-            os.replace(partial, folder / RECORDING)
-        reports.append(ControllerReport(result, nearest, same))
+    recordings: list[tuple[Path, Path]] = []  # (partial, final): renamed once every search has run
+    try:
+        for controller in names:
+            reports.append(_search(sweep, settings, space, controller, pool, out, recordings))
+        for partial, final in recordings:
+            if partial.exists():
+                os.replace(partial, final)
+    except BaseException:  # an interruption or an error leaves nothing behind
+        for partial, final in recordings:
+            partial.unlink(missing_ok=True)
+            for folder in (final.parent, out):  # the folders made for it, if nothing else is there
+                with contextlib.suppress(OSError):
+                    folder.rmdir()
+        raise
     _write(sweep, space, settings, reports, out, command)
     return reports
+
+
+def _search(
+    sweep: Sweep,
+    settings: Settings,
+    space: Space,
+    controller: str,
+    pool: Any,
+    out: Path,
+    recordings: list[tuple[Path, Path]],
+) -> ControllerReport:
+    """One controller's search; when it falsified, the nearest failure and the counterexample replayed with
+    its recording (to a partial file, added to ``recordings``)."""
+    result = falsify(sweep, controller, settings.optimizer, settings.budget, settings.seed, pool, space)
+    example = result.counterexample
+    if example is None:
+        return ControllerReport(result)
+    nearest = None
+    if settings.nearest_budget > 0:
+        budget, point = settings.nearest_budget, result.points[-1]
+        nearest = nearest_failure(sweep, controller, space, point, example, pool, budget, settings.seed)
+    folder = out / controller
+    folder.mkdir(parents=True, exist_ok=True)
+    partial = folder / f".{RECORDING}.tmp"
+    recordings.append((partial, folder / RECORDING))
+    (replay,) = evaluate(sweep, controller, [example.values], pool, [str(partial)])
+    same = replay.requirements == example.requirements and replay.row.get("final_position_error") == (
+        example.row.get("final_position_error")
+    )
+    return ControllerReport(result, nearest, same)
 
 
 def _write(
