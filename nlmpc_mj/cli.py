@@ -485,7 +485,7 @@ def _list(args: argparse.Namespace) -> int:
     for name, path in list_experiments().items():
         description = read_toml(path).get("description", "")
         print(f"{name:45s} {description}")
-    print("\nSweep files (nlmpc-mj sweep NAME, nlmpc-mj margin NAME):")
+    print("\nSweep files (nlmpc-mj sweep NAME, nlmpc-mj margin NAME, nlmpc-mj falsify NAME):")
     for name, path in list_sweeps().items():
         description = read_toml(path).get("description", "")
         print(f"{name:45s} {description}")

@@ -113,6 +113,7 @@ def test_falsify_json_is_the_same_on_1_and_2_workers(tmp_path, capsys, optimizer
         (None, ["--optimizer", "annealing"], "valid: random, cmaes, tpe"),
         (None, ["--controllers", "still,other"], "no controller 'other'"),
         (None, ["--nearest-budget", "-1"], "--nearest-budget: must be >= 0"),
+        (None, ["--seed", "-1"], "--seed: must be >= 0"),
     ],
 )
 def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys, edit, extra, words):

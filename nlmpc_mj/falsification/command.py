@@ -53,13 +53,15 @@ def checked(sweep: Sweep, settings: Settings) -> tuple[Space, list[str]]:
     """The box and the controllers to search, every setting checked before any simulation.
 
     Raises:
-        ConfigError: a bad box, no requirement, a bad budget, nearest budget, optimiser or controller name.
+        ConfigError: a bad box, no requirement, a bad budget, seed, nearest budget, optimiser or controller name.
     """
     space = search_space(sweep)
     if not requirement_names(sweep):
         raise ConfigError(str(sweep.source), "requirements", "no requirement to falsify: give [requirements] or [pass]")
     if settings.budget < 1:
         raise ConfigError("--budget", "", f"must be >= 1, got {settings.budget}")
+    if settings.seed < 0:
+        raise ConfigError("--seed", "", f"must be >= 0, got {settings.seed}")
     if settings.nearest_budget < 0:
         raise ConfigError("--nearest-budget", "", f"must be >= 0, got {settings.nearest_budget}")
     make_optimizer(settings.optimizer, space.size, settings.seed)  # an unknown name fails here

@@ -116,7 +116,8 @@ class Space:
         u = np.asarray(unit, dtype=float)
         out: dict[str, Any] = {}
         for d, x in zip(self.dimensions, u, strict=True):
-            value = float(d.low + x * d.width)
+            # the box's faces exactly (low + 1 * width can round past high, which the config may reject)
+            value = d.high if x == 1.0 else d.low if x == 0.0 else float(d.low + x * d.width)
             if d.index is None:
                 out[d.key] = value
             else:
