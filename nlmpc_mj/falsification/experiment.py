@@ -32,12 +32,23 @@ def experiment_toml(config: ExperimentConfig, name: str, description: str, heade
 
 def _table(data: Mapping[str, Any], prefix: str) -> list[str]:
     """A table's lines: its values, then its sub-tables as [prefix.name] sections."""
-    lines = [f"{_key(k)} = {toml_literal(v)}" for k, v in data.items() if v is not None and not isinstance(v, dict)]
+    lines = [
+        f"{_key(k)} = {toml_literal(_set(v))}" for k, v in data.items() if v is not None and not isinstance(v, dict)
+    ]
     for k, v in data.items():
         if isinstance(v, dict):
             name = f"{prefix}.{_key(k)}" if prefix else _key(k)
             lines += ["", f"[{name}]", *_table({kk: vv for kk, vv in v.items()}, name)]
     return lines
+
+
+def _set(value: Any) -> Any:
+    """``value`` without the unset (None) members of its inline tables, which TOML cannot write."""
+    if isinstance(value, dict):
+        return {k: _set(v) for k, v in value.items() if v is not None}
+    if isinstance(value, list):
+        return [_set(v) for v in value]
+    return value
 
 
 def _key(key: str) -> str:
