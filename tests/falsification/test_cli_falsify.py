@@ -4,12 +4,8 @@ falsify.json on 1 and 2 workers, and bad input (one line, exit 2, nothing writte
 import dataclasses
 import json
 import math
-import os
-import sys
 
 import pytest
-
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "falsification"))
 from falsify_problems import BOUND, SWEEP, write_problem
 
 from nlmpc_mj.cli import main
