@@ -135,6 +135,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     fal.add_argument("--controllers", metavar="A,B", help="the controllers to search (default: every one)")
     fal.add_argument("--out", type=Path, help="output directory (default: runs/<sweep-name>_falsify/)")
+    fal.add_argument(
+        "--margins",
+        type=Path,
+        metavar="FILE",
+        help="a margins.json of 'nlmpc-mj margin': the one-key margins beside each nearest failure in falsify.md",
+    )
     fal.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="local worker processes (default: cores)")
     fal.add_argument("--cluster", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://127.0.0.1:8786")
     fal.set_defaults(func=_falsify)
@@ -281,6 +287,7 @@ def _margin(args: argparse.Namespace) -> int:
 
 def _falsify(args: argparse.Namespace) -> int:
     from nlmpc_mj.falsification.command import Settings, checked, exit_message, exit_status, run_falsify
+    from nlmpc_mj.falsification.report import read_margins
     from nlmpc_mj.outputs.files import prepare_output_dir
     from nlmpc_mj.robustness.runner import executor
     from nlmpc_mj.robustness.spec import load_sweep
@@ -289,7 +296,8 @@ def _falsify(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise ConfigError("--workers", "", f"must be >= 1, got {args.workers}")
     chosen = tuple(n.strip() for n in args.controllers.split(",")) if args.controllers else ()
-    settings = Settings(args.optimizer, args.budget, args.seed, args.nearest_budget, chosen)
+    margins = None if args.margins is None else read_margins(args.margins)
+    settings = Settings(args.optimizer, args.budget, args.seed, args.nearest_budget, chosen, margins)
     checked(sweep, settings)  # every setting before anything runs or is written
     out = prepare_output_dir(args.out if args.out is not None else Path("runs") / f"{sweep.name}_falsify")
     # the command without --workers, --cluster and --out: falsify.json is the same on any pool
@@ -297,6 +305,7 @@ def _falsify(args: argparse.Namespace) -> int:
         f"nlmpc-mj falsify {args.sweep} --optimizer {settings.optimizer} --budget {settings.budget} "
         f"--seed {settings.seed} --nearest-budget {settings.nearest_budget}"
         + (f" --controllers {','.join(chosen)}" if chosen else "")
+        + (f" --margins {args.margins}" if args.margins is not None else "")
     )
     with executor(args.workers, args.cluster) as pool:
         reports = run_falsify(sweep, settings, pool, out, command)

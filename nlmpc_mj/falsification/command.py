@@ -23,6 +23,7 @@ from nlmpc_mj.falsification.outputs import (
     falsify_figure,
     falsify_json,
 )
+from nlmpc_mj.falsification.report import OneKeyMargin, falsify_markdown
 from nlmpc_mj.falsification.search import DEFAULT_BUDGET, falsify
 from nlmpc_mj.falsification.space import Space, search_space
 from nlmpc_mj.outputs.files import write_atomic
@@ -40,6 +41,7 @@ class Settings:
         seed: The optimiser's seed.
         nearest_budget: Simulations per falsified controller for the nearest failure (0: none).
         controllers: The controllers to search, in order (default: every one of the sweep's).
+        margins: One-key margins to report beside each nearest failure (:func:`.report.read_margins`).
     """
 
     optimizer: str = "cmaes"
@@ -47,6 +49,8 @@ class Settings:
     seed: int = 0
     nearest_budget: int = DEFAULT_NEAREST_BUDGET
     controllers: tuple[str, ...] = ()
+    margins: OneKeyMargin | None = None
+    """One-key margins (a margin search's margins.json) to put beside each nearest failure in falsify.md."""
 
 
 def checked(sweep: Sweep, settings: Settings) -> tuple[Space, list[str]]:
@@ -166,6 +170,7 @@ def _write(
         "nearest_budget": settings.nearest_budget,
     }
     write_atomic(out / "falsify.png", falsify_figure(sweep, reports))
+    write_atomic(out / "falsify.md", falsify_markdown(sweep, space, reports, command, settings.margins).encode())
     write_atomic(out / "falsify.json", falsify_json(sweep, space, reports, options, command))
 
 
