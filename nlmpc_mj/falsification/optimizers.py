@@ -64,7 +64,9 @@ class CmaEs:
     """CMA-ES on the box (``cma``'s BoundTransform), its default population 4 + 3 ln d, restarted on stop.
 
     Its normal draws come from this optimiser's own Generator (``cma``'s ``randn`` option), not numpy's global
-    state, so that two searches in one process do not share a stream.
+    state, so that two searches in one process do not share a stream. A one-dimensional box is searched in two
+    dimensions, the second ignored: ``cma`` 4.6's bound handling fails in one dimension once a point reaches a
+    face of the box (its usual optimum, for one monotone key).
     """
 
     name = "cmaes"
@@ -87,14 +89,16 @@ class CmaEs:
             "verb_log": 0,
             "verb_disp": 0,
         }
-        return cma.CMAEvolutionStrategy(self.rng.uniform(0.0, 1.0, self.dimension), self.sigma0, options)
+        internal = max(self.dimension, 2)
+        return cma.CMAEvolutionStrategy(self.rng.uniform(0.0, 1.0, internal), self.sigma0, options)
 
     def ask(self) -> np.ndarray:
         if self._es.stop():
             self.restarts += 1
             self._es = self._start()
         self._asked = self._es.ask()
-        return np.clip(np.array(self._asked, dtype=float), 0.0, 1.0)  # BoundTransform's are inside already
+        points = np.array(self._asked, dtype=float)[:, : self.dimension]
+        return np.clip(points, 0.0, 1.0)  # BoundTransform's are inside already
 
     def tell(self, points: np.ndarray, values: Sequence[float]) -> None:
         self._es.tell(self._asked, [float(v) for v in values])

@@ -32,7 +32,7 @@ from nlmpc_mj.config.load import config_to_dict
 from nlmpc_mj.config.options import doc
 from nlmpc_mj.config.variants import with_values
 from nlmpc_mj.errors import ConfigError
-from nlmpc_mj.robustness.spec import Sweep, linked
+from nlmpc_mj.robustness.spec import Sweep, linked, trial_config
 
 DEFAULT_NORMAL_STD = 3.0
 """Half-width of the box of a Monte Carlo normal, in its standard deviations (99.7% of its draws)."""
@@ -215,7 +215,9 @@ def _base_value(base: dict[str, Any], key: str) -> Any:
 
 
 def _check_key(sweep: Sweep, key: str, low: np.ndarray, high: np.ndarray, where: str) -> None:
-    """The key exists, is not set by a controller's table, and both range ends give a valid config."""
+    """The key exists, is not set by a controller's table, and both range ends give a valid config, of the base
+    and of every controller (a key of one controller type only, e.g. an NLMPC weight for a feedback law, is bad
+    input here, not a search of failed evaluations)."""
     source = str(sweep.source)
     assert sweep.config is not None, "a Sweep from load_sweep has its config"
     for real in linked(key):
@@ -226,13 +228,17 @@ def _check_key(sweep: Sweep, key: str, low: np.ndarray, high: np.ndarray, where:
                 raise ConfigError(source, f"controllers.{name}.{real}", "is also searched; set it in one place")
     for end in (low, high):
         value = end.tolist()
+        owner = ""
         try:
             with_values(sweep.config, dict.fromkeys(linked(key), value), source=source)
+            for name in sweep.controllers:
+                owner = f"for controller {name!r}: "
+                trial_config(sweep, name, dict.fromkeys(linked(key), value))
         except ConfigError as exc:
             detail = exc.key if exc.key and exc.key not in linked(key) else ""
             problem = f"{detail}: {exc.problem}" if detail else exc.problem
             at = "" if exc.problem.startswith("unknown key") else f"at {value}: "  # any value of it is unknown
-            raise ConfigError(source, where, f"{at}{problem}") from None
+            raise ConfigError(source, where, f"{owner}{at}{problem}") from None
 
 
 def _dimensions(

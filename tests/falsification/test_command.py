@@ -33,6 +33,7 @@ def test_outputs_are_written_when_every_search_has_run(still, pool, tmp_path):
     names = sorted(p.relative_to(out).as_posix() for p in out.rglob("*"))
     assert names == [
         "falsify.json",
+        "falsify.md",
         "falsify.png",
         "still",
         "still/counterexample.rrd",

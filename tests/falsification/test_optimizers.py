@@ -51,6 +51,20 @@ def test_cmaes_converges_to_the_known_minimum():
     assert np.linalg.norm(best - MINIMUM) < 1e-3
 
 
+@pytest.mark.parametrize("name", ["random", "cmaes", "tpe"])
+def test_one_key_at_a_face_of_the_box_is_found(name):
+    """One dimension, f = x: its minimum at the face x = 0 (the usual case of one monotone key); every
+    optimiser's points are (n, 1) in the box, and after 100 evaluations the best is within 0.01 of the face."""
+    opt = make_optimizer(name, 1, 0)
+    seen = []
+    while len(seen) < 100:
+        points = opt.ask()
+        assert points.shape[1] == 1 and np.all((points >= 0) & (points <= 1))
+        opt.tell(points, [float(p[0]) for p in points])
+        seen.extend(float(p[0]) for p in points)
+    assert min(seen) < 0.01
+
+
 def test_cmaes_population_is_4_plus_3_ln_d():
     assert len(make_optimizer("cmaes", 3, 0).ask()) == 4 + int(3 * np.log(3))
 

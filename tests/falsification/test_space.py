@@ -120,3 +120,16 @@ def test_linked_keys_set_both_and_take_the_first_as_nominal(tmp_path):
     )
     (d,) = space.dimensions
     assert d.nominal == 1.0 and math.isclose(space.values(np.array([0.75]))[d.key], 1.05)
+
+
+def test_a_key_that_one_controller_lacks_is_bad_input_naming_that_controller(tmp_path):
+    """An NLMPC weight searched for an NLMPC and a feedback law: the feedback law's configs cannot have it."""
+    path = tmp_path / "mixed.toml"
+    path.write_text(
+        'base = "paper/fig07_exponential"\nset = { duration = 1.0 }\n[controllers]\nn = {}\n'
+        's = { "controller.type" = "samson" }\n[search]\n"controller.weight_growth" = { low = 1.5, high = 2.5 }\n'
+    )
+    with pytest.raises(ConfigError) as info:
+        search_space(load_sweep(path))
+    assert info.value.key == "search.controller.weight_growth"
+    assert info.value.problem.startswith("for controller 's': at 1.5: ")
