@@ -116,6 +116,13 @@ def monitor(formula: str, known: tuple[str, ...], dt: float) -> Monitor:
         if abs(ratio - round(ratio)) > _TOLERANCE * max(1.0, ratio):
             raise FormulaError(f"the bound {bound:g} s is not a whole number of the monitor's samples (every {dt:g} s)")
     top = spec.ast.specs[0]
+    ahead = _unbounded_ahead(top, dt)
+    if ahead is not None:
+        operator, reach = ahead
+        raise FormulaError(
+            f"'{operator}' without bounds reads its operand to the end of the run, and the operand reads {reach:g} s "
+            f"past each instant: past the run's end; give it bounds that stop {reach:g} s before the end"
+        )
     return Monitor(formula, tuple(sorted(named)), horizon(top, dt), dt, spec, _supported(top))
 
 
@@ -170,6 +177,21 @@ def horizon(node: Any, dt: float) -> float:
     if kind in ("Next", "StrongNext"):
         return dt + below
     return below
+
+
+def _unbounded_ahead(node: Any, dt: float) -> tuple[str, float] | None:
+    """An unbounded future operator whose operand reads ahead (its name and how far, [s]), or None: read to the
+    end of the run, that operand would read past it at the last samples (RTAMT's padding then decides)."""
+    kind = type(node).__name__
+    if kind in ("Always", "Eventually", "Until"):
+        reach = max((horizon(child, dt) for child in _children(node)), default=0.0)
+        if reach > 0:
+            return kind.lower(), reach
+    for child in _children(node):
+        found = _unbounded_ahead(child, dt)
+        if found is not None:
+            return found
+    return None
 
 
 def finite(value: float) -> float | None:

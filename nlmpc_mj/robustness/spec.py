@@ -275,6 +275,14 @@ def load_sweep(path: str | Path) -> Sweep:
         k: _table(v, f"controllers.{k}", source)
         for k, v in _table(raw.get("controllers", {}), "controllers", source).items()
     }
+    for name, table in controllers.items():
+        for key in table:
+            if key == "requirements" or key.startswith("requirements."):
+                raise ConfigError(
+                    source,
+                    f"controllers.{name}.{key}",
+                    "requirements are the sweep's, the same for every controller: give them in [requirements]",
+                )
     if not controllers:
         controllers = {"base": {}}
     grid = _grid(_table(raw.get("grid", {}), "grid", source), source)

@@ -96,13 +96,18 @@ def random_formula(rng, depth=0):
 
 def test_the_numpy_evaluation_is_rtamts_on_random_formulas_and_signals():
     """RTAMT's own interpreter is the reference: 300 random formulas, each on random signals of 40 samples
-    (the windows run past the end, where both pad the same way)."""
+    (the windows run past the end, where both pad the same way; the loader refuses an unbounded operator over
+    an operand that reads ahead, whose value is the padding's)."""
     rng = np.random.default_rng(2)
     t = np.arange(40) * DT
     formulas = []
-    for _ in range(300):
+    while len(formulas) < 300:
         formula = random_formula(rng)
-        m = monitor(formula, ("x", "y"), DT)
+        try:
+            m = monitor(formula, ("x", "y"), DT)
+        except FormulaError as exc:  # an unbounded operator over a bounded one: refused (the next test)
+            assert "without bounds" in str(exc)
+            continue
         data = {"t": t, "x": rng.normal(size=len(t)), "y": rng.normal(size=len(t))}
         assert m._fast, formula
         fast, reference = m.robustness(data), m.interpreted(data)
@@ -117,3 +122,10 @@ def test_a_past_time_operator_is_evaluated_by_rtamts_interpreter():
     x = np.sin(T)
     assert not m._fast
     assert m.robustness(samples(x=x)) == m.interpreted(samples(x=x))
+
+
+def test_an_unbounded_operator_over_an_operand_that_reads_ahead_is_refused():
+    """always(eventually[1,2](x > 0)) reads 2 s past the end at the last samples: -inf for any run (RTAMT too)."""
+    with pytest.raises(FormulaError, match="'always' without bounds reads its operand to the end of the run"):
+        monitor("always(eventually[1,2](x > 0))", KNOWN, DT)
+    assert monitor("eventually[0,2](always(x > 0))", KNOWN, DT).horizon == 2.0  # bounded over unbounded: fine

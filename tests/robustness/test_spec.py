@@ -341,3 +341,11 @@ def test_a_bad_requirement_in_a_sweep_names_the_sweep_file_and_the_requirement(t
         load_sweep(path)
     assert info.value.source == str(path) and info.value.key == "requirements.settle"
     assert "past the run's end (duration = 2 s)" in info.value.problem
+
+
+def test_a_requirement_in_a_controllers_table_is_bad_input(tmp_path):
+    """Every controller is judged on the same requirements (results.csv has one column each)."""
+    text = REQUIRED.replace("b = {", 'b = { "requirements.extra" = "always(x < -100)",')
+    with pytest.raises(ConfigError) as info:
+        load_sweep(write(tmp_path, text))
+    assert info.value.key == "controllers.b.requirements.extra" and "give them in [requirements]" in info.value.problem
