@@ -19,7 +19,8 @@ from nlmpc_mj.loggers import Logger, NullLogger
 from nlmpc_mj.metrics import compute_metrics, estimation_metrics, run_warnings
 from nlmpc_mj.plants import Plant, make_plant
 from nlmpc_mj.references import Reference, make_reference
-from nlmpc_mj.requirements.signals import available, monitor_period, run_signals
+from nlmpc_mj.requirements.signals import PLANT_SIGNALS, available, monitor_period, run_signals
+from nlmpc_mj.requirements.stl import monitor
 from nlmpc_mj.requirements.verdict import evaluate
 from nlmpc_mj.result import ControlTrace, Metrics, Result
 
@@ -90,6 +91,8 @@ def simulate(
     clip = cfg.controller.type not in CONTROLLERS.shipped()
     clipped = 0
     step_time = plant.step_time
+    if plant_signals_named(cfg) and hasattr(plant, "keep_step_signals"):
+        plant.keep_step_signals = True  # the MuJoCo plant keeps its per-step signals for the requirements
     start = time.perf_counter()
     try:
         logger.begin(cfg, reference, plant)  # set-up, like building plant and controller: not timed
@@ -180,7 +183,7 @@ def run_requirements(
     cfg: ExperimentConfig, plant: Plant, control: ControlTrace, poses: np.ndarray, refs: np.ndarray, every: int
 ) -> dict[str, dict[str, Any]]:
     """The config's requirements evaluated on the run's signals (metrics.json's ``requirements``)."""
-    steps = getattr(plant, "step_signals", None)  # the MuJoCo plant's own signals; a plug-in plant may lack them
+    steps = getattr(plant, "step_signals", None) if plant_signals_named(cfg) else None  # MuJoCo's own signals
     period = monitor_period(cfg.control_dt)
     stride = round(period / cfg.control_dt)
     samples = run_signals(
@@ -194,6 +197,16 @@ def run_requirements(
     )
     known = tuple(s.name for s in available(cfg.plant.type))
     return evaluate(dict(cfg.requirements), known, period, samples)
+
+
+def plant_signals_named(cfg: ExperimentConfig) -> bool:
+    """Whether a requirement of the config names one of the plant's own signals (tilt, wheel slip, ...)."""
+    if not cfg.requirements:
+        return False
+    known = tuple(s.name for s in available(cfg.plant.type))
+    own = {s.name for s in PLANT_SIGNALS}
+    period = monitor_period(cfg.control_dt)
+    return any(own & set(monitor(f, known, period).signals) for f in cfg.requirements.values())
 
 
 class SampleHold:

@@ -81,11 +81,12 @@ class RequirementResult(TypedDict):
     """One requirement's entry in metrics.json's ``requirements`` (:mod:`nlmpc_mj.requirements`).
 
     Attributes:
-        robustness: The formula's robustness degree at t = 0, in the unit of its predicates' signals.
+        robustness: The formula's robustness degree at t = 0, in the unit of its predicates' signals; None where it
+            is not a number (NaN: e.g. the square root of a negative signal), which is not satisfied.
         satisfied: robustness >= 0.
     """
 
-    robustness: float
+    robustness: float | None
     satisfied: bool
 
 

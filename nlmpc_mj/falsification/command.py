@@ -59,7 +59,13 @@ def checked(sweep: Sweep, settings: Settings) -> tuple[Space, list[str]]:
     Raises:
         ConfigError: a bad box, no requirement, a bad budget, seed, nearest budget, optimiser or controller name.
     """
-    space = search_space(sweep)
+    names = list(settings.controllers) or list(sweep.controllers)
+    unknown = [n for n in names if n not in sweep.controllers]
+    if unknown:
+        raise ConfigError(
+            "--controllers", "", f"no controller {unknown[0]!r} in the sweep; valid: {', '.join(sweep.controllers)}"
+        )
+    space = search_space(sweep, names)
     if not requirement_names(sweep):
         raise ConfigError(str(sweep.source), "requirements", "no requirement to falsify: give [requirements] or [pass]")
     if settings.budget < 1:
@@ -69,12 +75,6 @@ def checked(sweep: Sweep, settings: Settings) -> tuple[Space, list[str]]:
     if settings.nearest_budget < 0:
         raise ConfigError("--nearest-budget", "", f"must be >= 0, got {settings.nearest_budget}")
     make_optimizer(settings.optimizer, space.size, settings.seed)  # an unknown name fails here
-    names = list(settings.controllers) or list(sweep.controllers)
-    unknown = [n for n in names if n not in sweep.controllers]
-    if unknown:
-        raise ConfigError(
-            "--controllers", "", f"no controller {unknown[0]!r} in the sweep; valid: {', '.join(sweep.controllers)}"
-        )
     return space, names
 
 

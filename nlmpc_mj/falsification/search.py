@@ -121,7 +121,7 @@ def falsify(
         raise ConfigError(
             str(sweep.source), "controllers", f"no controller {controller!r}; valid: {', '.join(sweep.controllers)}"
         )
-    space = search_space(sweep) if space is None else space
+    space = search_space(sweep, [controller]) if space is None else space
     opt = make_optimizer(optimizer, space.size, seed)
     history: list[Evaluation] = []
     points: list[tuple[float, ...]] = []

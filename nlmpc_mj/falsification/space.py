@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -146,8 +146,9 @@ class Space:
         return np.clip(self.nominal, 0.0, 1.0)
 
 
-def search_space(sweep: Sweep) -> Space:
-    """The box of a loaded sweep: its [search] ranges, else its [montecarlo.keys]; validated.
+def search_space(sweep: Sweep, controllers: Sequence[str] | None = None) -> Space:
+    """The box of a loaded sweep: its [search] ranges, else its [montecarlo.keys]; validated for the
+    ``controllers`` to be searched (default: every one of the sweep's).
 
     Raises:
         ConfigError: no box, a range that is empty, inverted or not numbers, a key the config does not have or
@@ -174,7 +175,7 @@ def search_space(sweep: Sweep) -> Space:
     base = config_to_dict(sweep.config)
     dimensions: list[Dimension] = []
     for key, (low, high, nominal) in ranges.items():
-        _check_key(sweep, key, low, high, f"{where}.{key}")
+        _check_key(sweep, key, low, high, f"{where}.{key}", controllers)
         dimensions += _dimensions(key, low, high, nominal, _base_value(base, key), f"{where}.{key}", source)
     return Space(tuple(dimensions), origin, settings.normal_std)
 
@@ -214,7 +215,9 @@ def _base_value(base: dict[str, Any], key: str) -> Any:
     return value
 
 
-def _check_key(sweep: Sweep, key: str, low: np.ndarray, high: np.ndarray, where: str) -> None:
+def _check_key(
+    sweep: Sweep, key: str, low: np.ndarray, high: np.ndarray, where: str, controllers: Sequence[str] | None = None
+) -> None:
     """The key exists, is not set by a controller's table, and both range ends give a valid config, of the base
     and of every controller (a key of one controller type only, e.g. an NLMPC weight for a feedback law, is bad
     input here, not a search of failed evaluations)."""
@@ -231,7 +234,7 @@ def _check_key(sweep: Sweep, key: str, low: np.ndarray, high: np.ndarray, where:
         owner = ""
         try:
             with_values(sweep.config, dict.fromkeys(linked(key), value), source=source)
-            for name in sweep.controllers:
+            for name in sweep.controllers if controllers is None else controllers:
                 owner = f"for controller {name!r}: "
                 trial_config(sweep, name, dict.fromkeys(linked(key), value))
         except ConfigError as exc:

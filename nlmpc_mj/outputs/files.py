@@ -39,6 +39,12 @@ def prepare_output_dir(path: Path) -> Path:
         raise OutputError(f"{probe}: exists and is not a directory")
     if not os.access(probe, os.W_OK | os.X_OK):
         raise OutputError(f"{probe}: not writable")
+    try:  # os.access says yes to root everywhere, and of a file system that refuses files (/proc)
+        fd, tmp = tempfile.mkstemp(dir=probe, prefix=".nlmpc-mj-probe.")
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise OutputError(f"{probe}: not writable ({exc.strerror})") from None
     return path
 
 

@@ -179,6 +179,8 @@ class MujocoPlant:
         self._turned: list[np.ndarray] = []  # wheel angles (n, 2) per advance since the last odometry()
         self.velocity_log: list[tuple[np.ndarray, np.ndarray]] | None = None
         """Set to a list to collect (wheel speeds (N, 2) [rad/s], achieved [u, w] (N, 2)) per step."""
+        self.keep_step_signals = False
+        """Set by the loop when a requirement names one of the plant's signals: keep them per step."""
         self._step_signals: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         """Per flushed chunk of steps: achieved [u, w] (N, 2), tilt (N,), largest wheel slip (N,)."""
 
@@ -311,7 +313,9 @@ class MujocoPlant:
         """Slip, tilt and command tracking over buffered steps (R: chassis rotations, commands (N, 2))."""
         achieved, slip = self._step_quantities(qpos, qvel, R)
         self._track_sq += np.sum((achieved - commands) ** 2, axis=0)
-        self._step_signals.append((achieved, np.maximum(np.abs(angles[:, 1]), np.abs(angles[:, 2])), slip.max(axis=1)))
+        if self.keep_step_signals:
+            tilt = np.maximum(np.abs(angles[:, 1]), np.abs(angles[:, 2]))
+            self._step_signals.append((achieved, tilt, slip.max(axis=1)))
         if self.velocity_log is not None:
             self.velocity_log.append((qvel[:, 6:8].copy(), achieved))
         s = self._stats
@@ -382,7 +386,8 @@ class MujocoPlant:
     def step_signals(self) -> dict[str, np.ndarray]:
         """The plant's own signals per step so far, (N,) each, step i ending at the (i + 1)-th pose advance()
         returned: "u_achieved" [m/s], "w_achieved" [rad/s], "tilt" (the larger of |roll| and |pitch|) [rad] and
-        "wheel_slip" (the larger of the two wheels' contact-point slip speeds) [m/s]."""
+        "wheel_slip" (the larger of the two wheels' contact-point slip speeds) [m/s]; kept only with
+        ``keep_step_signals`` (empty arrays otherwise)."""
         self.flush()
         if not self._step_signals:
             return {name: np.zeros(0) for name in ("u_achieved", "w_achieved", "tilt", "wheel_slip")}

@@ -61,12 +61,16 @@ def evaluate(
         samples: The run's signals on the control grid (:func:`.signals.run_signals`).
 
     Returns:
-        By name: ``robustness`` (a float; in the unit of the formula's predicates) and ``satisfied`` (>= 0).
+        By name: ``robustness`` (a float, in the unit of the formula's predicates; None where it is NaN, e.g. the
+        square root of a negative signal) and ``satisfied`` (robustness >= 0).
     """
-    out = {}
+    out: dict[str, dict[str, Any]] = {}
     for name, formula in formulas.items():
         value = monitor(formula, known, dt).robustness(samples)
-        out[name] = {"robustness": value, "satisfied": bool(value >= 0)}
+        if math.isnan(value):  # e.g. sqrt of a negative signal: no margin to report, and not satisfied
+            out[name] = {"robustness": None, "satisfied": False}
+        else:
+            out[name] = {"robustness": value, "satisfied": bool(value >= 0)}
     return out
 
 

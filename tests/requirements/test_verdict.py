@@ -45,3 +45,15 @@ def test_a_run_passes_when_it_completes_and_satisfies_every_requirement():
 def test_names_put_the_rule_first():
     assert requirement_names(["reach", "settle"], True) == [PASS, "reach", "settle"]
     assert requirement_names(["reach"], False) == ["reach"]
+
+
+def test_a_formula_whose_robustness_is_not_a_number_is_not_satisfied():
+    import numpy as np
+
+    from nlmpc_mj.requirements.verdict import evaluate
+
+    t = np.arange(11) * 0.2
+    got = evaluate({"root": "always[0,2](sqrt(x) > 0)"}, ("x",), 0.2, {"t": t, "x": -np.ones(11)})
+    assert got == {"root": {"robustness": None, "satisfied": False}}
+    judged = outcome({"status": "completed", "requirements": got}, None)
+    assert not judged.passed and judged.robustness["root"] == -math.inf
