@@ -11,9 +11,10 @@ A sweep file gives the box in its ``[search]`` table::
 A list key (``initial_state``, ``plant.mismatch.wheel_friction``) is one dimension per component, named
 ``key[i]``. Without ranges in ``[search]``, a sweep's ``[montecarlo.keys]`` are the box: a uniform's low and
 high, a normal's mean +- ``normal_std`` standard deviations. Each component's nominal value is the base
-config's (after ``[set]``), or the table's ``nominal``; a key the base leaves unset (the robot's own value,
-e.g. ``wheel_friction``) without one has its nominal at the range's centre (:attr:`Dimension.nominal_source`
-says which). Distances to nominal are in units of each component's range (high - low).
+config's (after ``[set]``), or the table's ``nominal``; a MuJoCo key the base leaves unset (the robot's own
+value: ``wheel_torque_limit``, ``wheel_friction``, ``castor_friction``) has the robot's value, read from its
+compiled MJCF; any other unset key without a ``nominal`` has its nominal at the range's centre
+(:attr:`Dimension.nominal_source` says which). Distances to nominal are in units of each component's range (high - low).
 """
 
 from __future__ import annotations
@@ -60,8 +61,8 @@ class Dimension:
         index: The component of a list key, or None for a scalar.
         low, high: The range, in the key's unit.
         nominal: The nominal value, in the key's unit (it may lie outside the range).
-        nominal_source: "base" (the base config's value), "search" (the table's ``nominal``) or "centre" (the
-            base leaves the key unset: the range's centre).
+        nominal_source: "base" (the base config's value), "search" (the table's ``nominal``), "robot" (the base
+            leaves a MuJoCo key unset: the robot's own value) or "centre" (another unset key: the range's centre).
     """
 
     name: str
@@ -176,7 +177,11 @@ def search_space(sweep: Sweep, controllers: Sequence[str] | None = None) -> Spac
     dimensions: list[Dimension] = []
     for key, (low, high, nominal) in ranges.items():
         _check_key(sweep, key, low, high, f"{where}.{key}", controllers)
-        dimensions += _dimensions(key, low, high, nominal, _base_value(base, key), f"{where}.{key}", source)
+        value, kind = _base_value(base, key), "base"
+        if value is None and nominal is None:
+            value, kind = _robot_value(sweep, key), "robot"
+        found = _dimensions(key, low, high, nominal, value, f"{where}.{key}", source)
+        dimensions += [d if d.nominal_source != "base" else dataclasses.replace(d, nominal_source=kind) for d in found]
     return Space(tuple(dimensions), origin, settings.normal_std)
 
 
@@ -213,6 +218,27 @@ def _base_value(base: dict[str, Any], key: str) -> Any:
     for part in linked(key)[0].split("."):
         value = value.get(part) if isinstance(value, dict) else None
     return value
+
+
+def _robot_value(sweep: Sweep, key: str) -> Any:
+    """The robot's own value of a MuJoCo mismatch key that the base leaves unset (None: the robot's), read from
+    the compiled model: the wheels' torque limit [N m], their friction, the castor's (frictionless); else None."""
+    assert sweep.config is not None
+    name = linked(key)[0]
+    if name == "plant.mismatch.castor_friction":
+        return [0.0, 0.0, 0.0]
+    if name not in ("plant.mismatch.wheel_torque_limit", "plant.mismatch.wheel_friction"):
+        return None
+    from nlmpc_mj import robot
+
+    described = robot.describe(sweep.config.plant.robot)
+    if name == "plant.mismatch.wheel_torque_limit":
+        return float(described.torque_limit)
+    from nlmpc_mj.config.schema import MismatchConfig
+    from nlmpc_mj.plants.model import build_model
+
+    model = build_model(MismatchConfig(), sweep.config.plant.timestep, sweep.config.plant.robot)
+    return [float(v) for v in model.geom("left_wheel_collision").friction]
 
 
 def _check_key(

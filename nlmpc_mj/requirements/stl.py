@@ -63,7 +63,8 @@ class Monitor:
         if self._fast:
             n = len(samples["t"])
             signals = {name: np.asarray(samples[name], dtype=float) for name in self.signals}
-            return float(_robustness(self._spec.ast.specs[0], signals, n, self.period)[0])
+            with np.errstate(invalid="ignore", divide="ignore"):  # sqrt of a negative signal: NaN, reported
+                return float(_robustness(self._spec.ast.specs[0], signals, n, self.period)[0])
         return self.interpreted(samples)
 
     def interpreted(self, samples: Mapping[str, np.ndarray]) -> float:

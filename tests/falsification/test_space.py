@@ -51,7 +51,8 @@ def test_a_scalar_key_and_a_given_nominal(tmp_path):
 
 def test_a_montecarlo_table_is_the_box_normals_at_a_stated_number_of_std(tmp_path):
     """The shipped Monte Carlo's keys: uniforms as given; a normal's mean +- 3 std (default) or normal_std;
-    wheel_friction, unset in the base (the robot's own), has its nominal at the centre."""
+    wheel_friction and wheel_torque_limit, unset in the base, have the robot's own values (its MJCF's wheel
+    geom friction and actuator force range, read here from the compiled model, another path)."""
     sweep = load_sweep(ROBUSTNESS / "montecarlo.toml")
     space = search_space(sweep)
     by_name = {d.name: d for d in space.dimensions}
@@ -61,13 +62,16 @@ def test_a_montecarlo_table_is_the_box_normals_at_a_stated_number_of_std(tmp_pat
         pytest.approx(0.015),
     )
     assert (by_name["plant.mismatch.floor_slope"].low, by_name["plant.mismatch.floor_slope"].high) == (-6.0, 6.0)
+    import mujoco
+
+    from nlmpc_mj.robot import robot_file
+
+    model = mujoco.MjModel.from_xml_path(str(robot_file(sweep.config.plant.robot)))
     friction = by_name["plant.mismatch.wheel_friction[0]"]
-    assert (friction.low, friction.high, friction.nominal, friction.nominal_source) == (
-        0.6,
-        1.2,
-        pytest.approx(0.9),
-        "centre",
-    )
+    assert (friction.low, friction.high, friction.nominal_source) == (0.6, 1.2, "robot")
+    assert friction.nominal == pytest.approx(model.geom("left_wheel_collision").friction[0])
+    torque = by_name["plant.mismatch.wheel_torque_limit"]
+    assert torque.nominal == pytest.approx(model.actuator("left_wheel").forcerange[1])
     assert by_name["plant.mismatch.track_width_scale"].nominal == 1.0
     assert space.size == 1 + 1 + 1 + 1 + 1 + 1 + 2 + 3 + 1 + 3 + 1 + 1
     wider = search_space(dataclasses.replace(sweep, search={"normal_std": 2}))
