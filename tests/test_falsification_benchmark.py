@@ -1,0 +1,112 @@
+"""benchmarks/falsification.py's PSY-TaLiRo adapter counts simulations as the project's search does: to the first
+counterexample (counting it), or the budget; checked on the still robot, whose robustness is analytic, against a
+counter wrapped around the evaluation function."""
+
+import importlib.util
+import sys
+
+import numpy as np
+import pytest
+from paths import ROOT
+
+from nlmpc_mj.falsification import falsify, search_space
+from nlmpc_mj.robustness.runner import executor
+from nlmpc_mj.robustness.spec import load_sweep
+
+pytest.importorskip("staliro")
+
+BOUND = 1.15
+"""The pass rule's bound [m]: the still robot's start fails outside this circle around the goal."""
+PLUGIN = """
+import numpy as np
+
+
+class Still:
+    def __init__(self, config, reference):
+        self.dt = config.controller.dt
+
+    def compute(self, t, state):
+        return np.zeros(2), None
+"""
+SWEEP = f"""
+name = "still"
+base = "paper/fig07_exponential"
+seed = 1
+set = {{ duration = 0.4, initial_input = [0.0, 0.0] }}
+[controllers]
+still = {{ "controller.type" = "still:Still" }}
+[pass]
+final_position_error = {BOUND}
+[search]
+initial_state = {{ low = [-1.0, -1.0, -3.0], high = [1.0, 1.0, 3.0] }}
+"""
+BUDGET = 15
+
+
+def _benchmark():
+    spec = importlib.util.spec_from_file_location("falsification_benchmark", ROOT / "benchmarks" / "falsification.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses resolve their annotations in it
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def bench():
+    return _benchmark()
+
+
+@pytest.fixture(scope="module")
+def still(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("still")
+    (folder / "still.py").write_text(PLUGIN)
+    (folder / "still.toml").write_text(SWEEP)
+    return load_sweep(folder / "still.toml")
+
+
+@pytest.fixture(scope="module")
+def pool():
+    with executor(2) as workers:
+        yield workers
+
+
+def _expected(starts: list[list[float]]) -> tuple[bool, int]:
+    """The count the search must report for points simulated in this order: to the first start outside the
+    circle (the robot never moves: final error = its distance to the goal), or the budget."""
+    for i, (x, y, _) in enumerate(starts[:BUDGET]):
+        if BOUND - np.hypot(x, y) < 0:
+            return True, i + 1
+    return False, BUDGET
+
+
+@pytest.mark.parametrize("optimizer", ["staliro-random", "staliro-annealing"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_adapter_counts_to_the_first_counterexample(bench, still, pool, monkeypatch, optimizer, seed):
+    simulated: list[list[float]] = []
+    real = bench.evaluation
+
+    def counted(sweep, controller, points, pool):
+        simulated.extend(p["initial_state"] for p in points)
+        return real(sweep, controller, points, pool)
+
+    monkeypatch.setattr(bench, "evaluation", counted)
+    result = bench.search(still, search_space(still), optimizer, BUDGET, seed, pool)
+    falsified, count = _expected(simulated)
+    assert (result.falsified, result.simulations) == (falsified, count)
+    assert len(simulated) >= count  # a generation's points after the counterexample ran, uncounted
+    if optimizer == "staliro-annealing":
+        assert len(simulated) == count  # one sample at a time: nothing runs past the end
+    if falsified:
+        assert result.counterexample["values"]["initial_state"] == simulated[count - 1]
+
+
+def test_uniform_random_draws_as_the_project_random_search(bench, still, pool):
+    space = search_space(still)
+    for seed in (0, 1):
+        theirs = bench.search(still, space, "staliro-random", BUDGET, seed, pool)
+        ours = falsify(still, "still", "random", BUDGET, seed, pool, space)
+        assert (theirs.falsified, theirs.simulations) == (ours.falsified, ours.simulations)
+        if ours.falsified:
+            np.testing.assert_allclose(
+                theirs.counterexample["values"]["initial_state"], ours.counterexample.values["initial_state"]
+            )
