@@ -339,6 +339,17 @@ class ControllerConfig(MpcOptions):
         ),
     )
     max_iter: int = field(default=200, metadata=doc("Solver iteration limit per solve.", minimum=1))
+    accept_suboptimal: bool = field(
+        default=False,
+        metadata=doc(
+            "Use the plan of a solve that stopped at max_iter if its point is feasible (every bound and "
+            "constraint within 1e-6) and finite, instead of counting the solve as failed and falling back on "
+            "the last plan (before any success: zero velocity). Off by default (the committed results). From "
+            "some starts the Gauss-Newton SQP ends max_iter still above stationarity_tol, near IPOPT's cost, at "
+            "every sample; off, the robot then never moves (docs/attraction.md). An infeasible problem (an "
+            "unreachable terminal constraint) still fails."
+        ),
+    )
 
 
 @dataclass(frozen=True)

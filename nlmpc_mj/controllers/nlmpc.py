@@ -14,8 +14,18 @@ from nlmpc_mj.controllers import compiled
 from nlmpc_mj.controllers.base import SolveRecord
 from nlmpc_mj.controllers.nlp import NM, NU, NX, NlpProblem, build_nlp, gauss_newton_hessian, parameter_vector
 from nlmpc_mj.controllers.plan import PlanBuffer
-from nlmpc_mj.controllers.solvers import BufferedCall, compile_nlp, nlp_solver, solve_function, succeeded
+from nlmpc_mj.controllers.solvers import (
+    FEASIBILITY_TOL,
+    BufferedCall,
+    compile_nlp,
+    nlp_solver,
+    solve_function,
+    succeeded,
+)
 from nlmpc_mj.references import Reference
+
+ITERATION_LIMIT = "Maximum_Iterations_Exceeded"
+"""The status of a solve stopped at max_iter (sqpmethod's and IPOPT's), which ``accept_suboptimal`` may use."""
 
 
 class Nlmpc:
@@ -115,7 +125,10 @@ class Nlmpc:
         try:
             out, stats = self._evaluate(sample, z)  # warm start, solve and unpack: one call into CasADi
             w, cost, gap, X, U = self._layout.split(out)
-            ok = succeeded(stats, gap, rti=self.cfg.solver == "rti") and bool(np.all(np.isfinite(w)))
+            finite = bool(np.all(np.isfinite(w)))
+            ok = succeeded(stats, gap, rti=self.cfg.solver == "rti") and finite
+            if not ok and self.cfg.accept_suboptimal:
+                ok = finite and gap <= FEASIBILITY_TOL and stats.get("return_status") == ITERATION_LIMIT
             return ok, stats, cost, X, U
         except RuntimeError as exc:  # an evaluation error inside CasADi: a failed solve, not a crash
             pb = self.problem

@@ -1,5 +1,7 @@
 """The NLMPC controller in closed loop: warm starts, failure handling, and the paper's outcomes."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -81,3 +83,45 @@ def test_a_non_finite_measurement_fails_the_solve_silently_with_a_status_that_na
             assert "non-finite parameters" in record.status
     out, err = capfd.readouterr()
     assert (out, err) == ("", "")
+
+
+def test_accept_suboptimal_off_or_on_gives_fig07_bit_for_bit(paper_run, paper_config):
+    """No solve of fig. 7 stops at max_iter, so the option changes nothing there; and the default still gives
+    the committed reproduction's final error (experiments/paper/reproduction.md: 3.9e-04 m)."""
+    from nlmpc_mj import with_values
+
+    off = paper_run("fig07_exponential")
+    on = run_experiment(with_values(paper_config("fig07_exponential"), {"controller.accept_suboptimal": True}))
+    np.testing.assert_array_equal(np.array(on.control.pose), np.array(off.control.pose))
+    np.testing.assert_array_equal(np.array(on.control.command), np.array(off.control.command))
+    assert off.metrics["final_position_error"] == pytest.approx(3.9e-4, abs=0.05e-4)
+
+
+@pytest.mark.parametrize("accept", [False, True])
+def test_accept_suboptimal_takes_a_feasible_solve_stopped_at_max_iter(accept):
+    """Three iterations from fig. 7's pose: the solve stops at the limit at a point within the input bounds."""
+    from nlmpc_mj.controllers import make_controller
+    from nlmpc_mj.references import make_reference
+
+    cfg = load_config(
+        "paper/fig07_exponential", ["controller.max_iter=3", f"controller.accept_suboptimal={str(accept).lower()}"]
+    )
+    controller = make_controller(cfg, make_reference(cfg.reference, 20.0))
+    u, record = controller.compute(0.0, np.array(cfg.initial_state))
+    assert record.status.endswith("Maximum_Iterations_Exceeded")
+    plan = record.predicted_inputs[0]
+    assert np.all(np.abs(plan) <= np.array([2.0, 3.0]) + 1e-9) and np.any(plan != 0.0)
+    assert record.success is accept
+    np.testing.assert_array_equal(u, plan if accept else np.zeros(2))  # off: no plan yet, so zero velocity
+
+
+def test_accept_suboptimal_does_not_take_an_infeasible_terminal_constraint():
+    """From (3, 3) the goal is 4.24 m away, beyond the 2 m/s x 2 s = 4 m the horizon can drive: fig. 8's
+    terminal constraint cannot hold, and the option leaves such a solve failed."""
+    cfg = load_config(
+        "paper/fig08_terminal_constraint",
+        ["duration=1.0", "initial_state=[3.0, 3.0, 0.5]", "controller.accept_suboptimal=true"],
+    )
+    r = run_experiment(cfg)
+    assert r.metrics["solver_failures"] == r.metrics["steps"]
+    assert r.metrics["final_position_error"] == pytest.approx(math.hypot(3.0, 3.0), abs=1e-9)
