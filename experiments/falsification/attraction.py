@@ -1,0 +1,258 @@
+"""Regenerate the region-of-attraction map (docs/attraction.md): every map's table, the figures, the counts.
+
+    python experiments/falsification/attraction.py [--out DIR] [--workers N] [--maps NAME ...] [--report-only]
+
+A map is a controller of :data:`nlmpc_mj.studies.attraction.CONTROLLERS` on a plant, from every start of
+:func:`~nlmpc_mj.studies.attraction.grid_starts`; the NLMPC's maps are run again with
+``controller.accept_suboptimal = true`` (``<controller>+accept_suboptimal``). Outputs in DIR (default
+experiments/falsification/results/attraction/): ``<map>_<plant>.csv`` (a row per start), ``attraction.md``
+(counts per class with Wilson 95% intervals, the first-sample solves of fig. 7's stalled starts),
+``attraction_<plant>.png`` (a panel per map: each start's class, drawn beside its position along its heading,
+with an arrow along the heading) and ``wall_time.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from nlmpc_mj import load_config
+from nlmpc_mj.robustness.runner import executor
+from nlmpc_mj.studies.attraction import (
+    CLASSES,
+    CONTROLLERS,
+    PLANTS,
+    Start,
+    counts,
+    first_sample,
+    grid_starts,
+    run_map,
+    start_config,
+)
+
+OPTION = "accept_suboptimal"
+MPC_DURATION = 20.0
+"""Run length of the NLMPC's starts [s]: from 3 m, its converging runs settle within 10 s."""
+FEEDBACK_DURATION = 20.0
+"""Run length of the feedback laws' starts [s]: Astolfi's x1 decays as exp(-t) (k = 1), e^-20 of 3 m."""
+COLUMNS = (
+    "x",
+    "y",
+    "theta",
+    "distance",
+    "class",
+    "status",
+    "final_position_error",
+    "final_heading_error",
+    "path",
+    "solver_failures",
+    "suboptimal",
+    "first_status",
+    "first_iterations",
+    "first_u",
+    "first_w",
+    "error",
+)
+COLOURS = {"converged": "tab:green", "stalled": "tab:red", "other": "tab:orange", "failed": "k"}
+DIAGNOSED = 6
+"""fig. 7's stalled starts (kinematic) whose first sample attraction.md takes apart."""
+
+
+def map_names() -> list[str]:
+    """Every map's name: the controllers, then the NLMPC's with the option."""
+    mpc = [c for c in CONTROLLERS if not c.startswith(("fig03", "fig04"))]
+    return [*CONTROLLERS, *(f"{c}+{OPTION}" for c in mpc)]
+
+
+def run(out: Path, workers: int, maps: list[str], plants: list[str], fresh: bool = False) -> list[str]:
+    """Run ``maps`` on ``plants``, writing each map's CSV as it finishes (a map whose CSV is in ``out`` is kept
+    unless ``fresh``); return the wall-time lines."""
+    starts = grid_starts()
+    times = []
+    feedback = ("fig03", "fig04")  # the slowest (sampled at the plant's step): last
+    order = [n for n in maps if not n.startswith(feedback)] + [n for n in maps if n.startswith(feedback)]
+    with executor(workers) as pool:
+        for name in order:
+            for plant in plants:
+                if (out / f"{name}_{plant}.csv").exists() and not fresh:
+                    continue  # kept from an earlier run: delete the CSV (or pass --fresh) to run it again
+                controller, _, option = name.partition("+")
+                base = load_config(CONTROLLERS[controller])
+                duration = FEEDBACK_DURATION if base.controller.is_feedback_law else MPC_DURATION
+                configs = [start_config(base, s, plant, duration, option == OPTION) for s in starts]
+                began = time.perf_counter()
+                rows = [row for _, row in sorted(run_map(configs, pool), key=lambda item: item[0])]
+                elapsed = time.perf_counter() - began
+                _write_csv(out / f"{name}_{plant}.csv", rows)
+                times.append(f"| {name} | {plant} | {len(rows)} | {elapsed:.0f} |")
+                print(f"{name} {plant}: {elapsed:.0f} s, {_summary(rows)}", file=sys.stderr, flush=True)
+    return times
+
+
+def _summary(rows: list[dict]) -> str:
+    c = counts(rows)
+    return ", ".join(f"{k} {c[k].n}" for k in CLASSES)
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=COLUMNS, extrasaction="ignore", lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: _cell(row.get(k, "")) for k in COLUMNS})
+    path.write_text(buffer.getvalue())
+
+
+def _cell(value: object) -> object:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return value
+
+
+def read_csv(path: Path) -> list[dict]:
+    """A map's rows, numbers parsed."""
+    rows = []
+    with path.open() as f:
+        for row in csv.DictReader(f):
+            for k in ("x", "y", "theta", "distance", "final_position_error", "final_heading_error", "path"):
+                row[k] = float(row[k]) if row.get(k) not in (None, "") else math.nan
+            rows.append(row)
+    return rows
+
+
+def report(out: Path, command: str) -> str:
+    """attraction.md from the CSVs in ``out``."""
+    lines = [
+        "# Region of attraction",
+        "",
+        f"Regenerate: `{command}`. Starts: {len(grid_starts())} (x, y on a 5 x 5 grid over [-3, 3] m "
+        "without the goal, times 8 headings from -pi in steps of pi/4); goal: the origin, heading 0. Converged: "
+        "final position error <= 0.05 m and |heading error| <= 0.1 rad; stalled: a path under 0.01 m; other: "
+        "moved but did not converge; failed: the run did not complete. NLMPC runs last "
+        f"{MPC_DURATION:g} s, the feedback laws' {FEEDBACK_DURATION:g} s.",
+        "",
+        "| map | plant | converged | stalled | other | failed |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name in map_names():
+        for plant in PLANTS:
+            path = out / f"{name}_{plant}.csv"
+            if not path.exists():
+                continue
+            c = counts(read_csv(path))
+            cells = [f"{c[k].n}/{c[k].of} [{100 * c[k].low:.0f}, {100 * c[k].high:.0f}]%" for k in CLASSES]
+            lines.append(f"| {name} | {plant} | " + " | ".join(cells) + " |")
+    lines += ["", "Brackets: Wilson 95% interval of the share.", ""]
+    lines += _diagnosis(out)
+    return "\n".join(lines) + "\n"
+
+
+def _diagnosis(out: Path) -> list[str]:
+    path = out / "fig07_exponential_kinematic.csv"
+    if not path.exists():
+        return []
+    stalled = [r for r in read_csv(path) if r["class"] == "stalled"]
+    stalled.sort(key=lambda r: (r["distance"], r["x"], r["y"], r["theta"]))
+    picks = stalled[:: max(1, len(stalled) // DIAGNOSED)][:DIAGNOSED]
+    base = load_config(CONTROLLERS["fig07_exponential"])
+    lines = [
+        "## fig. 7's first sample from stalled starts (kinematic)",
+        "",
+        "J: criterion (5). Warm start: the initial input (0.1, 0.1) held. sqp: the default solver (daqp, then the "
+        "qrqp retry); its J after 20 / 200 iterations is daqp's alone. pg: the largest entry of the gradient "
+        "projected on the input bounds at the point returned (sqpmethod stops below 1e-6).",
+        "",
+        "| start [m, m, rad] | J, max abs dJ/dU at the warm start | sqp status, iterations | J after 20 / 200 "
+        "daqp iterations, pg after 200 | J, pg returned | u returned -> applied | IPOPT: status, iterations, J |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in picks:
+        s = Start(r["x"], r["y"], r["theta"])
+        f = first_sample(start_config(base, s, "kinematic", MPC_DURATION))
+        hist = dict(f.cost_history)
+        j20, j200 = hist.get(20, math.nan), hist.get(max(hist), math.nan)
+        lines.append(
+            f"| ({s.x:g}, {s.y:g}, {s.theta:.3f}) | {f.guess_cost:.1f}, {f.guess_gradient:.3g} | {f.status}, "
+            f"{f.iterations} | {j20:.4f} / {j200:.4f}, {f.history_gradient:.2g} | "
+            f"{f.cost:.4f}, {f.projected_gradient:.2g} | "
+            f"({f.u_returned[0]:.3f}, {f.u_returned[1]:.3f}) -> ({f.u_applied[0]:g}, {f.u_applied[1]:g}) | "
+            f"{f.ipopt_status}, {f.ipopt_iterations}, {f.ipopt_cost:.4f} |"
+        )
+    return lines
+
+
+def figure(out: Path, plant: str) -> bytes | None:
+    """A panel per map on ``plant``: each start drawn 0.35 m from its position along its heading, coloured by
+    its class, with an arrow along the heading."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from nlmpc_mj.outputs.figure import png_bytes
+
+    present = [(n, out / f"{n}_{plant}.csv") for n in map_names() if (out / f"{n}_{plant}.csv").exists()]
+    if not present:
+        return None
+    cols = 5
+    rows_n = math.ceil(len(present) / cols)
+    fig, axes = plt.subplots(rows_n, cols, figsize=(3.2 * cols, 3.4 * rows_n), layout="constrained", squeeze=False)
+    for ax in axes.ravel()[len(present) :]:
+        ax.axis("off")
+    for ax, (name, path) in zip(axes.ravel(), present, strict=False):
+        rows = read_csv(path)
+        for cls in CLASSES:
+            sel = [r for r in rows if r["class"] == cls]
+            if not sel:
+                continue
+            th = np.array([r["theta"] for r in sel])
+            x = np.array([r["x"] for r in sel]) + 0.35 * np.cos(th)
+            y = np.array([r["y"] for r in sel]) + 0.35 * np.sin(th)
+            ax.quiver(x, y, np.cos(th), np.sin(th), color=COLOURS[cls], scale=28, width=0.006, label=cls)
+        ax.plot(0, 0, "k+", ms=10)
+        ax.set_xlim(-3.6, 3.6)
+        ax.set_ylim(-3.6, 3.6)
+        ax.set_aspect("equal")
+        c = counts(rows)
+        ax.set_title(f"{name.replace('+', ' + ')}\n" + " ".join(f"{k[:4]} {c[k].n}" for k in CLASSES), fontsize=8)
+        ax.tick_params(labelsize=7)
+    axes.ravel()[0].legend(fontsize=7, loc="lower left")
+    fig.suptitle(f"Region of attraction on the {plant} plant: class of each start (x, y [m]; arrow: heading)")
+    return png_bytes(fig, dpi=70)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "attraction")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--maps", nargs="+", choices=map_names(), default=map_names())
+    parser.add_argument("--plants", nargs="+", choices=PLANTS, default=list(PLANTS))
+    parser.add_argument("--fresh", action="store_true", help="run every map again, even those with a CSV in --out")
+    parser.add_argument("--report-only", action="store_true", help="rebuild the report from the CSVs in --out")
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    began = time.perf_counter()
+    if not args.report_only:
+        times = run(args.out, args.workers, args.maps, args.plants, args.fresh)
+        table = ["| map | plant | starts | wall time [s] |", "|---|---|---|---|", *times]
+        total = f"\nTotal: {time.perf_counter() - began:.0f} s on {args.workers} workers.\n"
+        with (args.out / "wall_time.md").open("a") as f:
+            f.write("\n".join(table) + "\n" + total)
+    command = "python experiments/falsification/attraction.py"
+    (args.out / "attraction.md").write_text(report(args.out, command))
+    for plant in PLANTS:
+        png = figure(args.out, plant)
+        if png is not None:
+            (args.out / f"attraction_{plant}.png").write_bytes(png)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
