@@ -19,6 +19,7 @@ import io
 import math
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +34,7 @@ from nlmpc_mj.studies.attraction import (
     counts,
     first_sample,
     grid_starts,
+    ipopt_first_status,
     run_map,
     start_config,
 )
@@ -150,8 +152,32 @@ def report(out: Path, command: str) -> str:
             cells = [f"{c[k].n}/{c[k].of} [{100 * c[k].low:.0f}, {100 * c[k].high:.0f}]%" for k in CLASSES]
             lines.append(f"| {name} | {plant} | " + " | ".join(cells) + " |")
     lines += ["", "Brackets: Wilson 95% interval of the share.", ""]
+    lines += _feasibility(out)
     lines += _diagnosis(out)
     return "\n".join(lines) + "\n"
+
+
+def _feasibility(out: Path) -> list[str]:
+    """Per NLMPC map on the kinematic plant: its stalled starts by IPOPT's status on their first problem."""
+    lines = [
+        "## Stalled starts: is their first problem feasible? (kinematic, IPOPT from the same warm start)",
+        "",
+        "| map | stalled | IPOPT's status on the first problem |",
+        "|---|---|---|",
+    ]
+    for name in CONTROLLERS:
+        path = out / f"{name}_kinematic.csv"
+        base = load_config(CONTROLLERS[name])
+        if base.controller.is_feedback_law or not path.exists():
+            continue
+        stalled = [r for r in read_csv(path) if r["class"] == "stalled"]
+        statuses = Counter(
+            ipopt_first_status(start_config(base, Start(r["x"], r["y"], r["theta"]), "kinematic", MPC_DURATION))
+            for r in stalled
+        )
+        cells = ", ".join(f"{status} {n}" for status, n in statuses.most_common())
+        lines.append(f"| {name} | {len(stalled)} | {cells} |")
+    return [*lines, ""]
 
 
 def _diagnosis(out: Path) -> list[str]:

@@ -284,6 +284,27 @@ def first_sample(config: ExperimentConfig) -> FirstSample:
     )
 
 
+def ipopt_first_status(config: ExperimentConfig) -> str:
+    """IPOPT's return status on the NLMPC's first problem from ``config``'s start and warm start (whether that
+    problem is feasible at all: ``Infeasible_Problem_Detected`` when, e.g., a terminal constraint is out of
+    the horizon's reach)."""
+    from nlmpc_mj.controllers.nlmpc import Nlmpc
+    from nlmpc_mj.controllers.nlp import parameter_vector
+    from nlmpc_mj.controllers.solvers import nlp_solver
+    from nlmpc_mj.loop import build_controller
+
+    reference, controller = build_controller(config)
+    if not isinstance(controller, Nlmpc):
+        raise TypeError(f"ipopt_first_status takes an NLMPC's config, not controller.type = {config.controller.type!r}")
+    pb = controller.problem
+    state = np.array(config.initial_state, dtype=float)
+    params = parameter_vector(state, controller.u_prev, reference.state(controller._steps))
+    w0 = pb.guess(state, controller.plan.shifted().T).full().ravel()
+    solver = nlp_solver(pb.nlp, "ipopt", controller.cfg.max_iter)
+    solver(x0=w0, p=params, lbx=pb.lbx, ubx=pb.ubx, lbg=pb.lbg, ubg=pb.ubg)
+    return str(solver.stats().get("return_status"))
+
+
 def _returned(pb: Any, record: Any) -> np.ndarray:
     """The decision vector of a single-shooting solve's record (the paper's transcription, kinematic model): its
     inputs u(k+1) .. u(k+m), stage by stage."""

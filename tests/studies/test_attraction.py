@@ -95,3 +95,14 @@ def test_the_first_sample_of_the_lateral_start_ends_near_ipopts_optimum_but_not_
     assert all(b <= a for a, b in itertools.pairwise(costs))  # daqp's SQP descends all along
     assert costs[-1] == pytest.approx(f.ipopt_cost, rel=1e-4)  # to IPOPT's optimum (an independent solver)
     assert f.history_gradient > 1e-6  # but not below sqpmethod's tol_du: the iteration limit
+
+
+def test_ipopt_finds_the_terminal_constraint_out_of_reach_beyond_the_horizons_distance():
+    """From (3, 3) the goal is 4.24 m away; in p dt = 2 s at |u| <= 2 m/s the robot covers at most 4 m."""
+    from nlmpc_mj.studies.attraction import ipopt_first_status
+
+    fig08 = load_config("paper/fig08_terminal_constraint")
+    assert ipopt_first_status(start_config(fig08, Start(3.0, 3.0, 0.5), "kinematic", 1.0)) == (
+        "Infeasible_Problem_Detected"
+    )
+    assert ipopt_first_status(start_config(fig08, Start(1.5, 0.0, 0.0), "kinematic", 1.0)) == "Solve_Succeeded"
