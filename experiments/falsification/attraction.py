@@ -7,8 +7,8 @@ A map is a controller of :data:`nlmpc_mj.studies.attraction.CONTROLLERS` on a pl
 ``controller.accept_suboptimal = true`` (``<controller>+accept_suboptimal``). Outputs in DIR (default
 experiments/falsification/results/attraction/): ``<map>_<plant>.csv`` (a row per start), ``attraction.md``
 (counts per class with Wilson 95% intervals, the first-sample solves of fig. 7's stalled starts),
-``attraction_<plant>.png`` (a panel per map: each start's class, drawn beside its position along its heading,
-with an arrow along the heading) and ``wall_time.md``.
+``attraction_<plant>.png`` (a panel per map: each start an arrow along its heading from 0.12 m off its position,
+coloured by its class) and ``wall_time.md`` (appended to by each run).
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ from nlmpc_mj.studies.attraction import (
     first_sample,
     grid_starts,
     ipopt_first_status,
+    ring_starts,
     run_map,
     start_config,
 )
@@ -67,23 +68,36 @@ DIAGNOSED = 6
 """fig. 7's stalled starts (kinematic) whose first sample attraction.md takes apart."""
 
 
+STARTS = {"grid": grid_starts, "rings": ring_starts}
+"""The start sets: the grid for every map, rings of 1 and 2 m (between the grid's radii) for :data:`RING_MAPS`."""
+RING_MAPS = ("fig07_exponential", f"fig07_exponential+{OPTION}")
+
+
+def csv_path(out: Path, name: str, plant: str, starts: str = "grid") -> Path:
+    """Where a map's rows go."""
+    return out / (f"{name}_{plant}.csv" if starts == "grid" else f"{name}_{plant}_{starts}.csv")
+
+
 def map_names() -> list[str]:
     """Every map's name: the controllers, then the NLMPC's with the option."""
     mpc = [c for c in CONTROLLERS if not c.startswith(("fig03", "fig04"))]
     return [*CONTROLLERS, *(f"{c}+{OPTION}" for c in mpc)]
 
 
-def run(out: Path, workers: int, maps: list[str], plants: list[str], fresh: bool = False) -> list[str]:
+def run(
+    out: Path, workers: int, maps: list[str], plants: list[str], fresh: bool = False, starts_name: str = "grid"
+) -> list[str]:
     """Run ``maps`` on ``plants``, writing each map's CSV as it finishes (a map whose CSV is in ``out`` is kept
     unless ``fresh``); return the wall-time lines."""
-    starts = grid_starts()
+    starts = STARTS[starts_name]()
     times = []
     feedback = ("fig03", "fig04")  # the slowest (sampled at the plant's step): last
     order = [n for n in maps if not n.startswith(feedback)] + [n for n in maps if n.startswith(feedback)]
     with executor(workers) as pool:
         for name in order:
             for plant in plants:
-                if (out / f"{name}_{plant}.csv").exists() and not fresh:
+                path = csv_path(out, name, plant, starts_name)
+                if path.exists() and not fresh:
                     continue  # kept from an earlier run: delete the CSV (or pass --fresh) to run it again
                 controller, _, option = name.partition("+")
                 base = load_config(CONTROLLERS[controller])
@@ -92,9 +106,9 @@ def run(out: Path, workers: int, maps: list[str], plants: list[str], fresh: bool
                 began = time.perf_counter()
                 rows = [row for _, row in sorted(run_map(configs, pool), key=lambda item: item[0])]
                 elapsed = time.perf_counter() - began
-                _write_csv(out / f"{name}_{plant}.csv", rows)
-                times.append(f"| {name} | {plant} | {len(rows)} | {elapsed:.0f} |")
-                print(f"{name} {plant}: {elapsed:.0f} s, {_summary(rows)}", file=sys.stderr, flush=True)
+                _write_csv(path, rows)
+                times.append(f"| {name} | {plant} | {starts_name} | {len(rows)} | {elapsed:.0f} |")
+                print(f"{name} {plant} {starts_name}: {elapsed:.0f} s, {_summary(rows)}", file=sys.stderr, flush=True)
     return times
 
 
@@ -138,19 +152,23 @@ def report(out: Path, command: str) -> str:
         "without the goal, times 8 headings from -pi in steps of pi/4); goal: the origin, heading 0. Converged: "
         "final position error <= 0.05 m and |heading error| <= 0.1 rad; stalled: a path under 0.01 m; other: "
         "moved but did not converge; failed: the run did not complete. NLMPC runs last "
-        f"{MPC_DURATION:g} s, the feedback laws' {FEEDBACK_DURATION:g} s.",
+        f"{MPC_DURATION:g} s, the feedback laws' {FEEDBACK_DURATION:g} s. fig. 7's maps also from "
+        f"{len(ring_starts())} starts on rings (radii 1 and 2 m, 8 bearings from +x, times the 8 headings): "
+        "`(rings)`.",
         "",
         "| map | plant | converged | stalled | other | failed |",
         "|---|---|---|---|---|---|",
     ]
-    for name in map_names():
+    maps = [(n, "grid") for n in map_names()] + [(n, "rings") for n in RING_MAPS]
+    for name, starts in maps:
         for plant in PLANTS:
-            path = out / f"{name}_{plant}.csv"
+            path = csv_path(out, name, plant, starts)
             if not path.exists():
                 continue
             c = counts(read_csv(path))
             cells = [f"{c[k].n}/{c[k].of} [{100 * c[k].low:.0f}, {100 * c[k].high:.0f}]%" for k in CLASSES]
-            lines.append(f"| {name} | {plant} | " + " | ".join(cells) + " |")
+            label = name if starts == "grid" else f"{name} (rings)"
+            lines.append(f"| {label} | {plant} | " + " | ".join(cells) + " |")
     lines += ["", "Brackets: Wilson 95% interval of the share.", ""]
     lines += _feasibility(out)
     lines += _diagnosis(out)
@@ -214,20 +232,21 @@ def _diagnosis(out: Path) -> list[str]:
     return lines
 
 
-def figure(out: Path, plant: str) -> bytes | None:
-    """A panel per map on ``plant``: each start drawn 0.35 m from its position along its heading, coloured by
-    its class, with an arrow along the heading."""
+def figure(panels: list[tuple[str, Path]], title: str) -> bytes | None:
+    """A panel per (name, CSV) of ``panels`` that exists: each start an arrow along its heading from 0.12 m off its
+    position, coloured by its class."""
     import matplotlib
 
     matplotlib.use("Agg")
+    import matplotlib.patches
     import matplotlib.pyplot as plt
 
     from nlmpc_mj.outputs.figure import png_bytes
 
-    present = [(n, out / f"{n}_{plant}.csv") for n in map_names() if (out / f"{n}_{plant}.csv").exists()]
+    present = [(name, path) for name, path in panels if path.exists()]
     if not present:
         return None
-    cols = 5
+    cols = min(5, len(present))
     rows_n = math.ceil(len(present) / cols)
     fig, axes = plt.subplots(rows_n, cols, figsize=(3.2 * cols, 3.4 * rows_n), layout="constrained", squeeze=False)
     for ax in axes.ravel()[len(present) :]:
@@ -239,9 +258,9 @@ def figure(out: Path, plant: str) -> bytes | None:
             if not sel:
                 continue
             th = np.array([r["theta"] for r in sel])
-            x = np.array([r["x"] for r in sel]) + 0.35 * np.cos(th)
-            y = np.array([r["y"] for r in sel]) + 0.35 * np.sin(th)
-            ax.quiver(x, y, np.cos(th), np.sin(th), color=COLOURS[cls], scale=28, width=0.006, label=cls)
+            x = np.array([r["x"] for r in sel]) + 0.12 * np.cos(th)
+            y = np.array([r["y"] for r in sel]) + 0.12 * np.sin(th)
+            ax.quiver(x, y, np.cos(th), np.sin(th), color=COLOURS[cls], scale=14, width=0.012, pivot="tail", label=cls)
         ax.plot(0, 0, "k+", ms=10)
         ax.set_xlim(-3.6, 3.6)
         ax.set_ylim(-3.6, 3.6)
@@ -249,8 +268,9 @@ def figure(out: Path, plant: str) -> bytes | None:
         c = counts(rows)
         ax.set_title(f"{name.replace('+', ' + ')}\n" + " ".join(f"{k[:4]} {c[k].n}" for k in CLASSES), fontsize=8)
         ax.tick_params(labelsize=7)
-    axes.ravel()[0].legend(fontsize=7, loc="lower left")
-    fig.suptitle(f"Region of attraction on the {plant} plant: class of each start (x, y [m]; arrow: heading)")
+    handles = [matplotlib.patches.Patch(color=COLOURS[c], label=c) for c in CLASSES]
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(CLASSES), fontsize=8)
+    fig.suptitle(title)
     return png_bytes(fig, dpi=70)
 
 
@@ -267,16 +287,24 @@ def main(argv: list[str] | None = None) -> int:
     began = time.perf_counter()
     if not args.report_only:
         times = run(args.out, args.workers, args.maps, args.plants, args.fresh)
-        table = ["| map | plant | starts | wall time [s] |", "|---|---|---|---|", *times]
+        rings = [n for n in args.maps if n in RING_MAPS]
+        times += run(args.out, args.workers, rings, args.plants, args.fresh, "rings")
+        table = ["| map | plant | start set | starts | wall time [s] |", "|---|---|---|---|---|", *times]
         total = f"\nTotal: {time.perf_counter() - began:.0f} s on {args.workers} workers.\n"
         with (args.out / "wall_time.md").open("a") as f:
             f.write("\n".join(table) + "\n" + total)
     command = "python experiments/falsification/attraction.py"
     (args.out / "attraction.md").write_text(report(args.out, command))
+    heading = "class of each start (x, y [m]; arrow: heading)"
     for plant in PLANTS:
-        png = figure(args.out, plant)
+        panels = [(n, csv_path(args.out, n, plant)) for n in map_names()]
+        png = figure(panels, f"Region of attraction on the {plant} plant: {heading}")
         if png is not None:
             (args.out / f"attraction_{plant}.png").write_bytes(png)
+    panels = [(f"{n} ({p})", csv_path(args.out, n, p, "rings")) for n in RING_MAPS for p in PLANTS]
+    png = figure(panels, f"fig. 7 from rings of 1 and 2 m: {heading}")
+    if png is not None:
+        (args.out / "attraction_rings.png").write_bytes(png)
     return 0
 
 

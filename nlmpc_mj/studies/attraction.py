@@ -72,6 +72,18 @@ def grid_starts(half_width: float = 3.0, per_side: int = 5, headings: int = 8) -
     return [Start(float(x), float(y), float(th)) for x in axis for y in axis if math.hypot(x, y) > 0 for th in angles]
 
 
+def ring_starts(radii: Sequence[float] = (1.0, 2.0), bearings: int = 8, headings: int = 8) -> list[Start]:
+    """Starts on circles of ``radii`` [m] around the goal: ``bearings`` positions on each (from the +x axis, so
+    that the axes' lateral and head-on offsets are among them), times ``headings`` headings from -pi."""
+    angles = -math.pi + 2 * math.pi * np.arange(headings) / headings
+    return [
+        Start(round(r * math.cos(b), 12), round(r * math.sin(b), 12), float(th))  # 0, not 1e-16, on the axes
+        for r in radii
+        for b in 2 * math.pi * np.arange(bearings) / bearings
+        for th in angles
+    ]
+
+
 def start_config(
     base: ExperimentConfig, start: Start, plant: str, duration: float, accept_suboptimal: bool = False
 ) -> ExperimentConfig:

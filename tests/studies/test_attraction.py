@@ -106,3 +106,12 @@ def test_ipopt_finds_the_terminal_constraint_out_of_reach_beyond_the_horizons_di
         "Infeasible_Problem_Detected"
     )
     assert ipopt_first_status(start_config(fig08, Start(1.5, 0.0, 0.0), "kinematic", 1.0)) == "Solve_Succeeded"
+
+
+def test_ring_starts_lie_on_their_circles_and_hold_the_lateral_start():
+    from nlmpc_mj.studies.attraction import ring_starts
+
+    starts = ring_starts()
+    assert len(starts) == 2 * 8 * 8
+    assert sorted({round(s.distance, 9) for s in starts}) == [1.0, 2.0]
+    assert LATERAL in starts  # exactly on the axis
