@@ -43,8 +43,9 @@ from nlmpc_mj.studies.attraction import (
 OPTION = "accept_suboptimal"
 MPC_DURATION = 20.0
 """Run length of the NLMPC's starts [s]: from 3 m, its converging runs settle within 10 s."""
-FEEDBACK_DURATION = 20.0
-"""Run length of the feedback laws' starts [s]: Astolfi's x1 decays as exp(-t) (k = 1), e^-20 of 3 m."""
+FEEDBACK_DURATION = 10.0
+"""Run length of the feedback laws' starts [s]: the paper's figs. 3 and 4 (sampled at the plant's step, they cost
+about 30 times an NLMPC run of the same length); Astolfi's x1 decays as exp(-t) (k = 1)."""
 COLUMNS = (
     "x",
     "y",
@@ -65,7 +66,9 @@ COLUMNS = (
 )
 COLOURS = {"converged": "tab:green", "stalled": "tab:red", "other": "tab:orange", "failed": "k"}
 DIAGNOSED = 6
-"""fig. 7's stalled starts (kinematic) whose first sample attraction.md takes apart."""
+"""fig. 7's stalled grid starts (kinematic) whose first sample attraction.md takes apart, after :data:`LATERAL`."""
+LATERAL = Start(0.0, 2.0, math.pi / 2)
+"""The rings' lateral start: 2 m beside the goal, heading across the line to it (docs/attraction.md)."""
 
 
 STARTS = {"grid": grid_starts, "rings": ring_starts}
@@ -204,27 +207,26 @@ def _diagnosis(out: Path) -> list[str]:
         return []
     stalled = [r for r in read_csv(path) if r["class"] == "stalled"]
     stalled.sort(key=lambda r: (r["distance"], r["x"], r["y"], r["theta"]))
-    picks = stalled[:: max(1, len(stalled) // DIAGNOSED)][:DIAGNOSED]
+    picks = [LATERAL, *(Start(r["x"], r["y"], r["theta"]) for r in stalled[:: max(1, len(stalled) // DIAGNOSED)])]
     base = load_config(CONTROLLERS["fig07_exponential"])
     lines = [
-        "## fig. 7's first sample from stalled starts (kinematic)",
+        "## fig. 7's first sample from stalled starts (kinematic): the rings' lateral start, then grid starts",
         "",
-        "J: criterion (5). Warm start: the initial input (0.1, 0.1) held. sqp: the default solver (daqp, then the "
-        "qrqp retry); its J after 20 / 200 iterations is daqp's alone. pg: the largest entry of the gradient "
-        "projected on the input bounds at the point returned (sqpmethod stops below 1e-6).",
+        "J: criterion (5). Warm start: the initial input (0.1, 0.1) held. sqp: the default solver (daqp, then "
+        "the qrqp retry); its J after 1 / 5 / 20 / 50 / 200 iterations is daqp's alone. pg: the largest entry of "
+        "the gradient projected on the input bounds at the point returned (sqpmethod stops below 1e-6).",
         "",
-        "| start [m, m, rad] | J, max abs dJ/dU at the warm start | sqp status, iterations | J after 20 / 200 "
-        "daqp iterations, pg after 200 | J, pg returned | u returned -> applied | IPOPT: status, iterations, J |",
+        "| start [m, m, rad] | J, max abs dJ/dU at the warm start | sqp status, iterations | J after 1 / 5 / 20 / "
+        "50 / 200 daqp iterations, pg after 200 | J, pg returned | u returned -> applied | IPOPT: status, iterations, J |",
         "|---|---|---|---|---|---|---|",
     ]
-    for r in picks:
-        s = Start(r["x"], r["y"], r["theta"])
+    for s in picks[: DIAGNOSED + 1]:
         f = first_sample(start_config(base, s, "kinematic", MPC_DURATION))
         hist = dict(f.cost_history)
-        j20, j200 = hist.get(20, math.nan), hist.get(max(hist), math.nan)
+        costs = " / ".join(f"{hist.get(k, math.nan):.4f}" for k in (1, 5, 20, 50, max(hist)))
         lines.append(
             f"| ({s.x:g}, {s.y:g}, {s.theta:.3f}) | {f.guess_cost:.1f}, {f.guess_gradient:.3g} | {f.status}, "
-            f"{f.iterations} | {j20:.4f} / {j200:.4f}, {f.history_gradient:.2g} | "
+            f"{f.iterations} | {costs}, {f.history_gradient:.2g} | "
             f"{f.cost:.4f}, {f.projected_gradient:.2g} | "
             f"({f.u_returned[0]:.3f}, {f.u_returned[1]:.3f}) -> ({f.u_applied[0]:g}, {f.u_applied[1]:g}) | "
             f"{f.ipopt_status}, {f.ipopt_iterations}, {f.ipopt_cost:.4f} |"
