@@ -217,7 +217,8 @@ def _diagnosis(out: Path) -> list[str]:
         "the gradient projected on the input bounds at the point returned (sqpmethod stops below 1e-6).",
         "",
         "| start [m, m, rad] | J, max abs dJ/dU at the warm start | sqp status, iterations | J after 1 / 5 / 20 / "
-        "50 / 200 daqp iterations, pg after 200 | J, pg returned | u returned -> applied | IPOPT: status, iterations, J |",
+        "50 / 200 daqp iterations, pg after 200 | J, pg returned | u returned -> applied | "
+        "IPOPT: status, iterations, J |",
         "|---|---|---|---|---|---|---|",
     ]
     for s in picks[: DIAGNOSED + 1]:
