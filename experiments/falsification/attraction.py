@@ -284,6 +284,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--maps", nargs="+", choices=map_names(), default=map_names())
     parser.add_argument("--plants", nargs="+", choices=PLANTS, default=list(PLANTS))
     parser.add_argument("--fresh", action="store_true", help="run every map again, even those with a CSV in --out")
+    parser.add_argument("--no-report", action="store_true", help="run the maps only (no report, no figures)")
     parser.add_argument("--report-only", action="store_true", help="rebuild the report from the CSVs in --out")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -296,6 +297,8 @@ def main(argv: list[str] | None = None) -> int:
         total = f"\nTotal: {time.perf_counter() - began:.0f} s on {args.workers} workers.\n"
         with (args.out / "wall_time.md").open("a") as f:
             f.write("\n".join(table) + "\n" + total)
+    if args.no_report:
+        return 0
     command = "python experiments/falsification/attraction.py"
     (args.out / "attraction.md").write_text(report(args.out, command))
     heading = "class of each start (x, y [m]; arrow: heading)"

@@ -107,12 +107,14 @@ def path_length(poses: np.ndarray) -> float:
 def classify(
     status: str, position_error: float, heading_error: float, path: float, thresholds: Thresholds = Thresholds()
 ) -> str:
-    """One of :data:`CLASSES` for a run that ended with ``status``, the final errors [m, rad] and ``path`` [m]."""
+    """One of :data:`CLASSES` for a run that ended with ``status``, the final errors [m, rad] and ``path`` [m].
+
+    The heading error is compared wrapped to [-pi, pi] (metrics.json's is the plain difference)."""
     if status != "completed":
         return "failed"
     if path < thresholds.moved:
         return "stalled"
-    if position_error <= thresholds.position and abs(heading_error) <= thresholds.heading:
+    if position_error <= thresholds.position and abs(math.remainder(heading_error, 2 * math.pi)) <= thresholds.heading:
         return "converged"
     return "other"
 

@@ -47,6 +47,7 @@ def test_path_length_of_a_hand_made_path():
         ("completed", 0.049, -0.09, 3.0, "converged"),
         ("completed", 0.051, 0.0, 3.0, "other"),
         ("completed", 0.0, 0.11, 3.0, "other"),
+        ("completed", 0.0, 2 * math.pi - 0.05, 3.0, "converged"),  # a full turn more is the same heading
         ("completed", 2.0, 1.57, 0.009, "stalled"),
         ("failed", 0.0, 0.0, 3.0, "failed"),
     ],
