@@ -193,7 +193,7 @@ def test_unknown_top_level_key_lists_the_tables_too():
         (
             ["controller.horizn=5"],
             "controller.horizn",
-            "unknown key; valid keys: P, Q, R, accel_max, assumed_delay, control_horizon",
+            "unknown key; valid keys: P, Q, R, accel_max, accept_suboptimal, assumed_delay, control_horizon",
         ),
         (["plant.mismatch.mass=2.0"], "plant.mismatch.mass", "unknown key; valid keys: actuation_delay"),
         (['controller.dt="0.1"'], "controller.dt", "expected a number, got '0.1'"),
