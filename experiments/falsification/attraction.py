@@ -269,12 +269,12 @@ def figure(panels: list[tuple[str, Path]], title: str) -> bytes | None:
         ax.set_ylim(-3.6, 3.6)
         ax.set_aspect("equal")
         c = counts(rows)
-        ax.set_title(f"{name.replace('+', ' + ')}\n" + " ".join(f"{k[:4]} {c[k].n}" for k in CLASSES), fontsize=8)
+        ax.set_title(f"{name.replace('+', ' + ')}\n" + " ".join(f"{k[:4]} {c[k].n}" for k in CLASSES), fontsize=7)
         ax.tick_params(labelsize=7)
     handles = [matplotlib.patches.Patch(color=COLOURS[c], label=c) for c in CLASSES]
     fig.legend(handles=handles, loc="outside lower center", ncols=len(CLASSES), fontsize=8)
     fig.suptitle(title)
-    return png_bytes(fig, dpi=70)
+    return png_bytes(fig, dpi=60)
 
 
 def main(argv: list[str] | None = None) -> int:
