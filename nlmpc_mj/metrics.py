@@ -12,7 +12,7 @@ from typing import Any, Literal
 import numpy as np
 
 from nlmpc_mj.config.schema import ExperimentConfig
-from nlmpc_mj.controllers.base import outside_bounds
+from nlmpc_mj.controllers.base import ITERATION_LIMIT, outside_bounds
 from nlmpc_mj.plants.base import PlantMetrics
 from nlmpc_mj.result import ControlTrace, EstimationMetrics, RunMetrics, Warnings
 
@@ -106,11 +106,21 @@ RETRY = "qrqp retry"
 """The prefix of the status of a solve that daqp failed and the qrqp retry finished."""
 
 
+ACCEPTED = "accepted: "
+"""The prefix of the status of a solve stopped at max_iter that the NLMPC used (``accept_suboptimal``)."""
+
+
 def solver_warnings(control: ControlTrace) -> dict[str, int]:
-    """Solves that failed or needed the qrqp retry, by the solver's return status."""
-    counts = Counter(
-        r.status for r in control.records if r is not None and (not r.success or r.status.startswith(RETRY))
-    )
+    """Solves that failed, needed the qrqp retry, or stopped at max_iter and were used (``accept_suboptimal``:
+    counted as "accepted: <status>"), by the solver's return status."""
+    counts: Counter[str] = Counter()
+    for r in control.records:
+        if r is None:
+            continue
+        if r.success and ITERATION_LIMIT in r.status:
+            counts[ACCEPTED + r.status] += 1
+        elif not r.success or r.status.startswith(RETRY):
+            counts[r.status] += 1
     return dict(counts.most_common())
 
 

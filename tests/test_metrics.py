@@ -49,3 +49,21 @@ def test_the_warnings_line_is_one_line_with_the_commonest_kinds():
     )
     many = warnings_line({"solver": {f"s{i}": 10 - i for i in range(8)}, "physics": {}}, shown=2)
     assert many == "warning: 52 solver warnings (s0: 10, s1: 9, and 6 more kinds); counts in metrics.json (warnings)"
+
+
+def test_solves_accepted_at_max_iter_are_counted_apart_from_failures():
+    """With accept_suboptimal, every solve of fig. 7 limited to 3 iterations stops at the limit and is used: the
+    run has no solver failure, and its warnings count each solve as accepted."""
+    from nlmpc_mj import load_config, run_experiment
+
+    for accept in (False, True):
+        cfg = load_config(
+            "paper/fig07_exponential",
+            ["duration=1.0", "controller.max_iter=3", f"controller.accept_suboptimal={str(accept).lower()}"],
+        )
+        m = run_experiment(cfg).metrics
+        counted = sum(m["warnings"]["solver"].values())
+        accepted = {k: v for k, v in m["warnings"]["solver"].items() if k.startswith("accepted: ")}
+        assert counted == m["steps"] == 5  # every solve stops at 3 iterations, used or not
+        assert m["solver_failures"] == (0 if accept else 5)
+        assert sum(accepted.values()) == (5 if accept else 0)

@@ -9,6 +9,10 @@ import numpy as np
 
 from nlmpc_mj.errors import NlmpcMjError
 
+ITERATION_LIMIT = "Maximum_Iterations_Exceeded"
+"""The status of a solve stopped at max_iter (sqpmethod's and IPOPT's), which the NLMPC's ``accept_suboptimal``
+may use: such a solve is a success then, and counted apart among the run's solver warnings."""
+
 
 @dataclass(frozen=True)
 class SolveRecord:

@@ -11,7 +11,7 @@ import numpy as np
 
 from nlmpc_mj.config.schema import ControllerConfig
 from nlmpc_mj.controllers import compiled
-from nlmpc_mj.controllers.base import SolveRecord
+from nlmpc_mj.controllers.base import ITERATION_LIMIT, SolveRecord
 from nlmpc_mj.controllers.nlp import NM, NU, NX, NlpProblem, build_nlp, gauss_newton_hessian, parameter_vector
 from nlmpc_mj.controllers.plan import PlanBuffer
 from nlmpc_mj.controllers.solvers import (
@@ -23,9 +23,6 @@ from nlmpc_mj.controllers.solvers import (
     succeeded,
 )
 from nlmpc_mj.references import Reference
-
-ITERATION_LIMIT = "Maximum_Iterations_Exceeded"
-"""The status of a solve stopped at max_iter (sqpmethod's and IPOPT's), which ``accept_suboptimal`` may use."""
 
 
 class Nlmpc:

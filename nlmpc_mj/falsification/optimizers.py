@@ -27,7 +27,15 @@ CMA_SIGMA0 = 0.3
 TPE_GENERATION = 4
 """Points per generation of TPE: asked together (the constant liar keeps them apart), then told."""
 TPE_STARTUP = 10
-"""TPE's random draws before its model is used (Optuna's default)."""
+"""TPE's fewest random draws before its model is used (Optuna's default), for a box of up to 6 dimensions."""
+TPE_STARTUP_PER_DIMENSION = 1.5
+"""And at least this many per dimension: with 10 draws in the Monte Carlo's 17 dimensions its model took over
+from too little and found a counterexample in 6 of 10 seeds, with 25 in 9 of 10 (docs/falsification.md)."""
+
+
+def tpe_startup(dimension: int) -> int:
+    """TPE's random draws before its model in a box of ``dimension`` dimensions: max(10, ceil(1.5 d))."""
+    return max(TPE_STARTUP, math.ceil(TPE_STARTUP_PER_DIMENSION * dimension))
 
 
 class Optimizer(Protocol):
@@ -112,7 +120,7 @@ def _randn(rng: np.random.Generator) -> Callable[..., np.ndarray]:
 
 
 class Tpe:
-    """Optuna's TPE sampler (multivariate, constant liar), seeded; :data:`TPE_STARTUP` random draws first."""
+    """Optuna's TPE sampler (multivariate, constant liar), seeded; :func:`tpe_startup` random draws first."""
 
     name = "tpe"
 
@@ -122,7 +130,7 @@ class Tpe:
         optuna.logging.set_verbosity(optuna.logging.WARNING)
         self.dimension, self.generation = dimension, generation
         sampler = optuna.samplers.TPESampler(
-            seed=seed, multivariate=True, constant_liar=True, n_startup_trials=TPE_STARTUP
+            seed=seed, multivariate=True, constant_liar=True, n_startup_trials=tpe_startup(dimension)
         )
         self.study = optuna.create_study(direction="minimize", sampler=sampler)
         self._trials: list[Any] = []

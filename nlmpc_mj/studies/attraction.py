@@ -126,7 +126,7 @@ def run_start(config: ExperimentConfig, thresholds: Thresholds = Thresholds()) -
     (samples), ``suboptimal`` (samples whose plan was a feasible solve stopped at max_iter), and the first
     sample's solve: ``first_status``, ``first_iterations``, ``first_u`` and ``first_w`` (the input applied).
     """
-    from nlmpc_mj.controllers.nlmpc import ITERATION_LIMIT
+    from nlmpc_mj.controllers.base import ITERATION_LIMIT
     from nlmpc_mj.loop import run_experiment
 
     x, y, th = config.initial_state
