@@ -307,7 +307,7 @@ def _falsify(args: argparse.Namespace) -> int:
         + (f" --controllers {','.join(chosen)}" if chosen else "")
         + (f" --margins {args.margins}" if args.margins is not None else "")
     )
-    with executor(args.workers, args.cluster) as pool:
+    with _terminate_as_interrupt(), executor(args.workers, args.cluster) as pool:
         reports = run_falsify(sweep, settings, pool, out, command)
     for report in reports:
         r = report.result
@@ -402,6 +402,21 @@ def _run(args: argparse.Namespace) -> int:
         print(line, file=sys.stderr)
     print(f"wrote {out}/")
     return {"completed": 0, "interrupted": 130}.get(str(m["status"]), 1)
+
+
+@contextlib.contextmanager
+def _terminate_as_interrupt():
+    """SIGTERM raises KeyboardInterrupt, as Ctrl-C does: a search (whose process only waits on its workers) ends
+    at once, leaving nothing written, with exit status 130."""
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 @contextlib.contextmanager

@@ -128,3 +128,31 @@ def test_an_unwritable_out_is_exit_2(tmp_path, capsys):
     blocker.write_text("")
     assert falsify(problem, blocker / "out") == 2
     assert "not a directory" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_ends_the_search_with_130_and_nothing_written(tmp_path, sig):
+    """A search that cannot end soon (a box around fig. 7's pose, from which it converges, and a large budget):
+    signalled once its workers run, it exits 130 with nothing written."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    psutil = pytest.importorskip("psutil")
+    path = tmp_path / "near.toml"
+    path.write_text(
+        ROA.split("[search]")[0]
+        + '[search]\n"initial_state" = { low = [-0.55, 0.45, 0.95], high = [-0.45, 0.55, 1.05] }\n'
+    )
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "nlmpc_mj.cli", "falsify", str(path), "--out", str(out), "--workers", "1"]
+    proc = subprocess.Popen([*cmd, "--optimizer", "random", "--budget", "100000"], stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not psutil.Process(proc.pid).children() and time.monotonic() < deadline:  # the pool: searching
+        time.sleep(0.2)
+    time.sleep(1.0)
+    proc.send_signal(getattr(signal, sig))
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err
+    assert not out.exists()
