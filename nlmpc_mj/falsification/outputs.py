@@ -141,6 +141,6 @@ def falsify_figure(sweep: Sweep, reports: list[ControllerReport]) -> bytes:
     ax.set_xlabel("simulations")
     ax.set_ylabel("lowest robustness so far (min over requirements)")
     optimizer = reports[0].result.optimizer if reports else ""
-    ax.set_title(f"{sweep.name}: {optimizer}; below 0 a requirement is violated (x: the first counterexample)")
+    ax.set_title(f"{sweep.name}: {optimizer}\nbelow 0 a requirement is violated (x: the first counterexample)")
     ax.legend(fontsize=8)
     return png_bytes(fig)
