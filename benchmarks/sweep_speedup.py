@@ -75,10 +75,10 @@ def bare_step_times(repeats: int) -> dict[str, list[float]]:
 def in_process_split(sweep, todo) -> dict[str, float]:
     """Median milliseconds per trial of each part, over ``todo`` run one after another in this process."""
     parts: dict[str, list[float]] = {}
-    run_experiment(load_config(str(sweep.base), todo[0].overrides(sweep)))  # imports, compile cache, plugins
+    run_experiment(todo[0].config(sweep))  # imports, compile cache, plugins
     for trial in todo:
         start = time.perf_counter()
-        cfg = load_config(str(sweep.base), trial.overrides(sweep))
+        cfg = trial.config(sweep)  # the typed variant a sweep makes in its parent
         loaded = time.perf_counter()
         metrics = run_experiment(cfg).metrics
         done = time.perf_counter()
