@@ -91,7 +91,8 @@ def simulate(
     clip = cfg.controller.type not in CONTROLLERS.shipped()
     clipped = 0
     step_time = plant.step_time
-    if plant_signals_named(cfg) and hasattr(plant, "keep_step_signals"):
+    plant_signals = plant_signals_named(cfg)
+    if plant_signals and hasattr(plant, "keep_step_signals"):
         plant.keep_step_signals = True  # the MuJoCo plant keeps its per-step signals for the requirements
     start = time.perf_counter()
     try:
@@ -174,16 +175,23 @@ def simulate(
         if observer is not None:
             metrics["estimation"] = estimation_metrics(control, observer.failures)
         if cfg.requirements:
-            metrics["requirements"] = run_requirements(cfg, plant, control, all_poses, refs, hold.every)  # type: ignore[typeddict-item]
+            metrics["requirements"] = run_requirements(cfg, plant, control, all_poses, refs, hold.every, plant_signals)  # type: ignore[typeddict-item]
         logger.end(metrics)
     return Result(cfg, metrics, control, all_times, all_poses, refs, trace)
 
 
 def run_requirements(
-    cfg: ExperimentConfig, plant: Plant, control: ControlTrace, poses: np.ndarray, refs: np.ndarray, every: int
+    cfg: ExperimentConfig,
+    plant: Plant,
+    control: ControlTrace,
+    poses: np.ndarray,
+    refs: np.ndarray,
+    every: int,
+    plant_signals: bool,
 ) -> dict[str, dict[str, Any]]:
-    """The config's requirements evaluated on the run's signals (metrics.json's ``requirements``)."""
-    steps = getattr(plant, "step_signals", None) if plant_signals_named(cfg) else None  # MuJoCo's own signals
+    """The config's requirements evaluated on the run's signals (metrics.json's ``requirements``); the plant's own
+    signals are read where ``plant_signals`` (:func:`plant_signals_named`)."""
+    steps = getattr(plant, "step_signals", None) if plant_signals else None  # MuJoCo's own signals
     period = monitor_period(cfg.control_dt)
     stride = round(period / cfg.control_dt)
     samples = run_signals(

@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+from falsify_problems import BOUND, write_problem
 from paths import ROOT
 
 from nlmpc_mj.falsification import falsify, search_space
@@ -15,19 +16,6 @@ from nlmpc_mj.robustness.spec import load_sweep
 
 pytest.importorskip("staliro")
 
-BOUND = 1.15
-"""The pass rule's bound [m]: the still robot's start fails outside this circle around the goal."""
-PLUGIN = """
-import numpy as np
-
-
-class Still:
-    def __init__(self, config, reference):
-        self.dt = config.controller.dt
-
-    def compute(self, t, state):
-        return np.zeros(2), None
-"""
 SWEEP = f"""
 name = "still"
 base = "paper/fig07_exponential"
@@ -59,8 +47,7 @@ def bench():
 @pytest.fixture(scope="module")
 def still(tmp_path_factory):
     folder = tmp_path_factory.mktemp("still")
-    (folder / "still.py").write_text(PLUGIN)
-    (folder / "still.toml").write_text(SWEEP)
+    write_problem(folder, SWEEP)  # the still plug-in of the falsification tests
     return load_sweep(folder / "still.toml")
 
 

@@ -195,11 +195,6 @@ def _unbounded_ahead(node: Any, dt: float) -> tuple[str, float] | None:
     return None
 
 
-def finite(value: float) -> float | None:
-    """A robustness for JSON: None where it is not finite."""
-    return value if math.isfinite(value) else None
-
-
 _BINARY: dict[str, Callable[[np.ndarray, np.ndarray], np.ndarray]] = {
     "Addition": np.add,
     "Subtraction": np.subtract,
