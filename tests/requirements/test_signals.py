@@ -46,7 +46,9 @@ def test_the_mujoco_plant_alone_has_the_plant_signals():
 
 @pytest.mark.parametrize("plant", ["mujoco"])
 def test_a_mujoco_runs_plant_signals_agree_with_its_own_statistics(plant):
-    """tilt's and wheel_slip's peaks over the run are the plant's max roll/pitch and max slip (another path)."""
+    """tilt's and wheel_slip's peaks over the run are the plant's max roll/pitch and max slip: the same per-step
+    values, reduced per sample interval on the grid, then over the run (a check that the grid's peaks miss no
+    step, not of the physics)."""
     from nlmpc_mj import load_config, run_experiment
 
     cfg = load_config(
