@@ -2,7 +2,7 @@
      and nlmpc_mj/robot.py, their single source of truth in Python; tests check one against the other. -->
 <mujoco model="diffdrive">
   <compiler angle="radian" autolimits="true"/>
-  <option integrator="implicitfast" timestep="0.002"/>
+  <option integrator="implicitfast" timestep="0.001"/>
 
   <default>
     <default class="diffdrive">

@@ -4,7 +4,7 @@
      Chassis frame: the axle midpoint, at the wheel radius above the floor (URDF base_link is 0.023 m below). -->
 <mujoco model="turtlebot3_burger">
   <compiler angle="radian" autolimits="true"/>
-  <option integrator="implicitfast" timestep="0.002"/>
+  <option integrator="implicitfast" timestep="0.001"/>
 
   <default>
     <default class="turtlebot3">

@@ -33,6 +33,8 @@ from nlmpc_mj.registry import PluginError, is_plugin
 
 DEFAULT_DT = 0.2
 """controller.dt in [s] of every controller but the feedback laws (which sample at the plant's step)."""
+DEFAULT_TIMESTEP = 0.001
+"""plant.timestep in [s] of either plant; the robots' MJCF <option timestep> is the same (a test checks it)."""
 RENAMED_KEYS = {
     "samson_k1": ("k1", "samson"),
     "samson_k2": ("k2", "samson"),
@@ -249,10 +251,10 @@ def estimator_options(given: Mapping[str, Any], droppable: set[str], origin: Ori
 
 
 def default_timestep(plant_raw: Mapping[str, Any]) -> dict[str, Any]:
-    """plant.timestep: 0.002 s (physics) for MuJoCo, 0.001 s for the kinematic plant."""
+    """plant.timestep: 0.001 s for either plant (for MuJoCo the step docs/mujoco_plant.md#time-step justifies)."""
     if "timestep" in plant_raw:
         return {}
-    return {"timestep": 0.002 if plant_raw.get("type") == "mujoco" else 0.001}
+    return {"timestep": DEFAULT_TIMESTEP}
 
 
 def check_plant_type(name: Any, source: str) -> None:
@@ -355,6 +357,7 @@ def _resolve_plugin(cfg: ExperimentConfig, origin: Origin) -> ExperimentConfig:
 
 __all__ = [
     "DEFAULT_DT",
+    "DEFAULT_TIMESTEP",
     "check_plant_type",
     "controller_class",
     "controller_options",

@@ -214,7 +214,7 @@ class PlantConfig:
     )
     timestep: float = field(
         kw_only=True,
-        metadata=doc("Plant step in [s]. Default: 0.001 kinematic, 0.002 mujoco (physics).", positive=True),
+        metadata=doc("Plant step in [s]. Default: 0.001 (either plant).", positive=True),
     )
     integrator: Integrator = field(
         default="implicitfast",
