@@ -367,7 +367,7 @@ def _verdicts(report: dict[str, Any], v: Variant, limited: bool | None) -> dict[
     integrated = bool(judged) and all(c is not None and abs(c) <= INTEGRATED_RTOL for c in changes)
     own = report["contact"][v.label]["solref_timeconst"]
     timeconst = own is not None and own >= TIMECONST_STEPS * v.timestep * (1 - 1e-12)
-    return {"agreement": agree, "integrated_error": integrated, "contact_timeconst": timeconst}
+    return {"agreement": bool(agree), "integrated_error": bool(integrated), "contact_timeconst": bool(timeconst)}
 
 
 def choose_default(report: dict[str, Any], variants: Sequence[Variant]) -> dict[str, Any]:
