@@ -4,6 +4,7 @@ import pytest
 
 from nlmpc_mj import ConfigError, load_config, robot
 from nlmpc_mj.config.load import config_to_dict
+from nlmpc_mj.config.resolve import DEFAULT_TIMESTEP
 
 MINIMAL = """
 [controller]
@@ -326,7 +327,16 @@ def test_the_fields_resolved_at_load_time_are_plain_numbers():
     cfg = load_config("minimal.toml", text=MINIMAL)
     assert type(cfg.controller.dt) is float and type(cfg.controller.control_horizon) is int
     assert type(cfg.plant.timestep) is float
-    assert load_config("m.toml", ['plant.type="mujoco"'], text=MINIMAL).plant.timestep == 0.002
+    mujoco_step = load_config("m.toml", ['plant.type="mujoco"'], text=MINIMAL).plant.timestep
+    assert type(mujoco_step) is float and mujoco_step == DEFAULT_TIMESTEP
+
+
+def test_the_default_step_is_the_shipped_robots_own():
+    """plant.timestep's default is each shipped MJCF's <option timestep>: a robot run as a file steps the same."""
+    import mujoco
+
+    for name, path in robot.shipped_robots().items():
+        assert mujoco.MjModel.from_xml_path(str(path)).opt.timestep == DEFAULT_TIMESTEP, name
 
 
 def test_configs_built_by_hand_must_give_the_resolved_fields():
