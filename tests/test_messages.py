@@ -8,10 +8,14 @@ from paths import MUJOCO, PAPER
 
 from nlmpc_mj import ConfigError, load_config
 from nlmpc_mj.cli import main
+from nlmpc_mj.config.checks import MAX_PLANT_STEPS
+from nlmpc_mj.config.resolve import DEFAULT_TIMESTEP
 
 FIG07 = str(MUJOCO / "fig07_exponential.toml")
 FEASIBLE = str(MUJOCO / "fig07_feasible.toml")
 MUJOCO_PLANT = '[plant]\ntype = "mujoco"\n'
+LONGEST_RUN = f"must be <= {MAX_PLANT_STEPS * DEFAULT_TIMESTEP:g} s"
+"""The duration bound at the default step (either plant's): MAX_PLANT_STEPS steps."""
 
 
 def error(path, overrides=(), text=None):
@@ -24,18 +28,10 @@ def error(path, overrides=(), text=None):
 # (file or None for the text, text, overrides, the key to blame, the override it came from, a fragment of the
 # problem). Each was reported against another key before: the derived check's own key.
 MISATTRIBUTED = [
-    (FIG07, None, ["duration=1e12"], "duration", "duration=1e12", "must be <= 200000 s"),
+    (FIG07, None, ["duration=1e12"], "duration", "duration=1e12", LONGEST_RUN),
     (FIG07, None, ["controller.dt=0.3"], "controller.dt", "controller.dt=0.3", "must divide duration (10.0 s)"),
     (FIG07, None, ["controller.dt=20.0"], "controller.dt", "controller.dt=20.0", "must be <= duration (10.0 s)"),
     (FIG07, None, ["plant.timestep=0.003"], "plant.timestep", "plant.timestep=0.003", "must divide controller.dt"),
-    (
-        None,
-        "[controller]\ndt = 0.005\n",
-        ['plant.type="mujoco"'],
-        "plant.type",
-        'plant.type="mujoco"',
-        "steps at 0.002 s by default, which does not divide controller.dt (0.005)",
-    ),
     (
         FIG07,
         None,
@@ -126,10 +122,21 @@ def test_the_same_file_is_valid_without_the_override():
         assert load_config(path or "x.toml", text=text)
 
 
+def test_a_plant_type_change_keeps_the_step():
+    """Both plants default to DEFAULT_TIMESTEP: a --set plant.type keeps the step, so a file's controller.dt
+    stays valid, and a file whose dt is no whole number of steps is its own problem, not the override's."""
+    for plant_type in ("kinematic", "mujoco"):
+        cfg = load_config("x.toml", [f'plant.type="{plant_type}"'], text="[controller]\ndt = 0.005\n")
+        assert (cfg.plant.timestep, cfg.controller.dt) == (DEFAULT_TIMESTEP, 0.005)
+    exc = error("x.toml", ['plant.type="mujoco"'], f"[controller]\ndt = {1.5 * DEFAULT_TIMESTEP}\n")
+    assert (exc.source, exc.key, exc.override) == ("x.toml", "controller.dt", None)
+    assert exc.problem.startswith(f"must be a whole multiple of plant.timestep ({DEFAULT_TIMESTEP})")
+
+
 @pytest.mark.parametrize(
     ("text", "key", "fragment"),
     [
-        ("duration = 1e12\n", "duration", "must be <= 100000 s"),
+        ("duration = 1e12\n", "duration", LONGEST_RUN),
         ("[plant]\ntimestep = 1e-9\n", "plant.timestep", "must be >= 1e-07 s"),  # the key the file gives
         ("duration = 10.3\n", "duration", "whole number of samples of controller.dt (0.2 s)"),
         ("[controller]\nprediction_horizon = 3\ncontrol_horizon = 5\n", "controller.control_horizon", "<= predict"),
@@ -165,7 +172,7 @@ def test_the_last_override_of_a_key_is_the_one_named():
 def test_the_cli_names_the_override_not_the_installed_file(tmp_path, capsys):
     assert main(["run", "--out", str(tmp_path / "o"), "--set", "duration=1e12"]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("error: --set duration=1e12: must be <= 200000 s") and err.count("\n") == 1
+    assert err.startswith(f"error: --set duration=1e12: {LONGEST_RUN}") and err.count("\n") == 1
     assert "fig07_exponential.toml" not in err and not (tmp_path / "o").exists()
 
 

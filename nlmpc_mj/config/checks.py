@@ -56,16 +56,13 @@ def _check_sample_time(cfg: ExperimentConfig, origin: Origin) -> None:
     dt, step = cfg.controller.dt, cfg.plant.timestep
     ratio = dt / step
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
-        problems = {
-            "controller.dt": f"must be a whole multiple of plant.timestep ({step}), got {dt}",
-            "plant.timestep": f"must divide controller.dt ({dt}) a whole number of times, got {step}",
-        }
-        if "plant.timestep" not in origin.given:  # the default of plant.type
-            problems["plant.type"] = (
-                f"{cfg.plant.type!r} steps at {step} s by default, which does not divide controller.dt ({dt}); "
-                "set plant.timestep or controller.dt"
-            )
-        raise origin.blame(problems)
+        # No plant.type side: both plants default to the same step, so changing the type never changes it.
+        raise origin.blame(
+            {
+                "controller.dt": f"must be a whole multiple of plant.timestep ({step}), got {dt}",
+                "plant.timestep": f"must divide controller.dt ({dt}) a whole number of times, got {step}",
+            }
+        )
 
 
 def _check_position_box(cfg: ExperimentConfig, origin: Origin) -> None:

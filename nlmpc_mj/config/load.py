@@ -102,7 +102,6 @@ def _build_config(raw: dict[str, Any], origin: Origin) -> ExperimentConfig:
     check_plant_type(plant_raw.get("type", "kinematic"), source)
     plant = build(PlantConfig, plant_raw, "plant", source, **default_timestep(plant_raw))
     plant = resolve_robot(plant, origin)
-    origin.derived["plant.timestep"] = "plant.type"
     # The file's keys of a controller that a --set replaced (by its type) are dropped where the new one has none.
     switched = origin.setter_for("controller.type") is not None
     droppable = {k for k in [*given, *words] if switched and origin.setter_for(f"controller.{k}") is None}

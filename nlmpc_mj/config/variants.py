@@ -23,7 +23,6 @@ from nlmpc_mj.config.resolve import (
     controller_options,
     convert_controller,
     convert_estimator,
-    default_timestep,
     estimator_options,
     finish,
     resolve_robot,
@@ -101,11 +100,8 @@ def _apply(config: ExperimentConfig, values: Mapping[str, Any], origin: Origin) 
         if "type" in plant_tree:
             check_plant_type(plant_tree["type"], source)
         plant = _replaced(plant, plant_tree, "plant", source, _whole(values))
-        if "timestep" not in plant_tree and "plant.timestep" not in config.provenance.given:
-            plant = dataclasses.replace(plant, **default_timestep({"type": plant.type}))
         if "robot" in plant_tree:
             plant = resolve_robot(plant, origin)
-    origin.derived["plant.timestep"] = "plant.type"
     if "estimator" in tree:
         changes["estimator"] = _estimator(config, tree["estimator"], origin)
     if "reference" in tree:
