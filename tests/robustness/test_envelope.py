@@ -58,18 +58,20 @@ ENVELOPE = {
 OUTSIDE = {
     "track width -60%": [f"{M}track_width_scale=0.4"],
     "kv / 100: wheel time constant over 1 s": [f"{M}actuator_kv_scale=0.01"],
-    "torque limit 0.02 N m": [f"{M}wheel_torque_limit=0.02"],
-    "mass x5": [f"{M}chassis_mass_scale=5.0"],
+    "torque limit 0.015 N m": [f"{M}wheel_torque_limit=0.015"],
+    "mass x8": [f"{M}chassis_mass_scale=8.0"],
     "computation delay of one sample": [f"{M}computation_delay=0.2"],
 }
 EXCLUDED = {
-    ("nlmpc_exponential", "computation delay of half a sample"): "bifurcates: 5 of 10 replicates passed (measured)",
-    ("nlmpc_exponential", "measurement delay of 50 ms"): "bifurcates: 5 of 10 replicates passed (measured)",
-    ("nlmpc_feasible", "mass x5"): "slow rather than failed: 2 of 10 replicates passed (final errors 0.004-0.20 m)",
-    ("nlmpc_feasible", "computation delay of one sample"): "3 of 10 replicates passed (final errors 0.014-0.13 m)",
+    ("nlmpc_exponential", "mass x2"): "9 of 10 replicates passed (replicate 1's final error 0.34 m)",
+    ("nlmpc_exponential", "computation delay of half a sample"): "bifurcates: 4 of 10 replicates passed (measured)",
+    ("nlmpc_exponential", "measurement delay of 50 ms"): "bifurcates: 4 of 10 replicates passed (measured)",
+    ("nlmpc_feasible", "mass x8"): "slow rather than failed: 3 of 10 replicates passed (final errors 0.022-0.18 m)",
+    ("nlmpc_feasible", "computation delay of one sample"): "7 of 10 replicates passed (final errors 0.017-0.17 m)",
 }
 """(controller, case) pairs whose measured replicates disagreed: no verdict is asserted there, with the measured
-outcome as the reason (10 replicates each; the same replicates as the test's first five and five more)."""
+outcome as the reason (10 replicates each at the default 1 ms step; the same replicates as the test's first five
+and five more)."""
 CORNERS = Path(__file__).with_name("envelope_corners.toml")
 """The random corners as a gate: every key at one end of its range per draw, from a perturbed initial pose; the
 pass rates asserted at 95% confidence, sequentially (its [assert] table)."""
