@@ -27,6 +27,7 @@ import rerun.chunk
 import viewer_probe
 
 from nlmpc_mj import load_config, robot, run_experiment
+from nlmpc_mj.config.resolve import DEFAULT_TIMESTEP
 from nlmpc_mj.loggers.rerun_logger import RerunLogger, Sink, recording_id
 from nlmpc_mj.outputs.files import write_outputs
 
@@ -154,6 +155,11 @@ def failing(tmp_path_factory):
     result = run_experiment(load_config("runaway_pushed.toml", text=RUNAWAY), RerunLogger(Sink(save=out / "r.rrd")))
     write_outputs(result, out, figure=False)
     return out, result
+
+
+def display_stride(timestep: float) -> int:
+    """Plant steps between two logged rows at RerunLogger's default 30 Hz, rounded to whole steps."""
+    return round(1.0 / (30.0 * timestep))
 
 
 @pytest.fixture(scope="session")
@@ -643,7 +649,7 @@ def test_plant_rate_data_is_decimated_over_the_whole_run_and_consistent(tmp_path
             for t in rb.column("Transform3D:translation").to_pylist()
         ]
     )
-    expected = int(cfg.duration / cfg.plant.timestep) // 17  # 30 Hz at 2 ms: every 17th step
+    expected = int(cfg.duration / cfg.plant.timestep) // display_stride(cfg.plant.timestep)
     assert len(origins) == expected == len(chassis)
     np.testing.assert_allclose(origins[:, :2], chassis[:, :2], atol=1e-12)
 
@@ -670,15 +676,17 @@ def test_no_rrd_contradicting_save_is_an_error(tmp_path):
 
 
 def test_plant_rate_series_are_decimated_to_the_display_rate_and_match_the_run(recorded):
-    """Achieved inputs, wheel speeds and physics, logged every 17th 2-ms step (30 Hz rounded to whole steps:
-    294 rows in 10 s, not 300), agree with the run's plant-rate trajectory, commands and metrics."""
+    """Achieved inputs, wheel speeds and physics, logged every stride-th plant step (30 Hz rounded to whole steps:
+    at the 1 ms default every 33rd step, 303 rows in 10 s, not 300), agree with the run's plant-rate trajectory,
+    commands and metrics."""
     out, result = recorded
     cfg, data = result.config, read(out / "recording.rrd")
     h, every = cfg.plant.timestep, round(cfg.control_dt / cfg.plant.timestep)
-    stride = round(1.0 / (30.0 * h))
-    assert (h, stride) == (0.002, 17)
-    steps = np.arange(stride, round(cfg.duration / h) + 1, stride)  # the 17th, 34th, ... step of 5000
-    assert len(steps) == 294 and abs(len(steps) - cfg.duration * 30.0) <= 0.02 * cfg.duration * 30.0
+    stride = display_stride(h)
+    assert h == DEFAULT_TIMESTEP and stride > 1  # decimated: the plant steps faster than the display rate
+    steps = np.arange(stride, round(cfg.duration / h) + 1, stride)  # the stride-th, 2 stride-th, ... step
+    assert len(steps) == round(cfg.duration / h) // stride
+    assert abs(len(steps) - cfg.duration * 30.0) <= 0.02 * cfg.duration * 30.0  # whole steps: within 2% of 30 Hz
     series = {}
     for entity, width in (("input/u/achieved", 1), ("input/w/achieved", 1), ("wheels", 4), ("physics", 4)):
         cols = [scalars(data[f"/timeseries/{entity}"], i) for i in range(width)]
@@ -739,11 +747,17 @@ def test_a_failing_run_logs_each_failure_as_an_event_and_its_outcome(failing):
     got = events(data)
     assert [(level, text) for _, level, text in got] == [(level, text) for _, level, text in expected]
     np.testing.assert_allclose([t for t, _, _ in got], [t for t, _, _ in expected], atol=1e-9)
-    assert metrics["simulated_time"] == pytest.approx(2.01)  # 5 steps into the push
-    # Plant-rate series stop with the plant: every 17th of the 1005 steps run, up to 2.006 s.
+    # The push throws the robot off the floor within its first 0.1 s. When is not converged in the step (it is
+    # the contact's response to an absurd force: 10, 20 and 76.5 ms into the push at 2, 1 and 0.5 ms), so the
+    # series are checked against the steps the plant ran, not against a time.
+    h = result.config.plant.timestep
+    ran = round(metrics["simulated_time"] / h)
+    assert 2.0 < metrics["simulated_time"] <= 2.1 and len(result.times) == ran + 1
+    # Plant-rate series stop with the plant: every stride-th of the steps run, none after the failure.
+    stride = display_stride(h)
     for entity in ("wheels", "physics", "input/u/achieved"):
         t, _ = scalars(data[f"/timeseries/{entity}"])
-        np.testing.assert_allclose(t, 0.034 * np.arange(1, 1005 // 17 + 1), atol=1e-9, err_msg=entity)
+        np.testing.assert_allclose(t, stride * h * np.arange(1, ran // stride + 1), atol=1e-9, err_msg=entity)
     assert metrics_document(data) == {k: v for k, v in metrics.items() if k not in ("config", "provenance")}
     assert recording_property(data, "outcome") == {"status": "failed", "integrated_error": metrics["integrated_error"]}
 
