@@ -45,7 +45,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     raw, plant = per_step(args.repeats)
-    print(f"mj_step:               {1e6 * raw:7.2f} us per step (timestep 2 ms)")
+    step = load_config(FIG07).plant.timestep
+    print(f"mj_step:               {1e6 * raw:7.2f} us per step (timestep {1e3 * step:g} ms)")
     print(f"plant advance():       {1e6 * plant:7.2f} us per step")
     rtfs = [run_experiment(load_config(FIG07)).metrics["real_time_factor"] for _ in range(args.repeats)]
     print(f"fig07 in MuJoCo, RTF:  median {np.median(rtfs):.1f}  (min {min(rtfs):.1f}, max {max(rtfs):.1f})")

@@ -9,9 +9,10 @@ Uses experiments/robustness/montecarlo.toml with the NLMPC (exponential weights)
 per draw and no initial-pose perturbation (whatever the file asks), so that figures stay comparable
 across versions of the file. Prints, for
 each worker count, the wall time, trials per second, and the physics bound measured in the same run:
-``workers / (5,000 x the time of one bare step)``, a step timed on the nominal scene (fig. 7's plant,
-its command held at [0.5 m/s, 0.5 rad/s]) with a plain mj_step loop and with one mujoco.rollout call
-of 5,000 steps, the faster of the two, before and after the sweeps. Worker start-up (spawned
+``workers / (STEPS x the time of one bare step)``, STEPS being a trial's physics steps (the nominal
+config's duration over its plant.timestep: 10,000 at the 1 ms default), a step timed on the nominal scene
+(fig. 7's plant, its command held at [0.5 m/s, 0.5 rad/s]) with a plain mj_step loop and with one
+mujoco.rollout call of STEPS steps, the faster of the two, before and after the sweeps. Worker start-up (spawned
 processes importing CasADi and MuJoCo) is included, as a user would see it.
 
 The per-trial split comes from the first ``--split-trials`` trials of the same sweep run in this
@@ -45,8 +46,9 @@ from nlmpc_mj.robustness.spec import load_sweep, trials
 ROOT = Path(__file__).resolve().parent.parent
 SWEEP = ROOT / "experiments" / "robustness" / "montecarlo.toml"
 NOMINAL = ROOT / "experiments" / "mujoco" / "fig07_exponential.toml"
-STEPS = 5000
-"""Physics steps of one 10 s trial (2 ms timestep)."""
+_NOMINAL_CONFIG = load_config(NOMINAL)
+STEPS = round(_NOMINAL_CONFIG.duration / _NOMINAL_CONFIG.plant.timestep)
+"""Physics steps of one trial: the nominal config's duration over its plant.timestep."""
 _SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
 
