@@ -31,21 +31,26 @@ def steady_rates(poses, h, last=1.0):
     return dist / ((n - 1) * h), (seg[-1, 2] - seg[0, 2]) / ((n - 1) * h)
 
 
+def held_rates(p, u, w, seconds):
+    """Mean speed [m/s] and yaw rate [rad/s] over the last second of holding (u, w) for ``seconds``."""
+    return steady_rates(drive(p, u, w, seconds), p.timestep)
+
+
 def test_track_width_scale_lowers_the_yaw_rate():
-    _, w0 = steady_rates(drive(plant(), 0.0, 1.0, 3.0), 0.002)
-    _, w1 = steady_rates(drive(plant("plant.mismatch.track_width_scale=1.2"), 0.0, 1.0, 3.0), 0.002)
+    _, w0 = held_rates(plant(), 0.0, 1.0, 3.0)
+    _, w1 = held_rates(plant("plant.mismatch.track_width_scale=1.2"), 0.0, 1.0, 3.0)
     assert w1 / w0 == pytest.approx(1 / 1.2, rel=0.02)
 
 
 def test_larger_wheels_raise_the_speed_by_their_scale():
-    v0, _ = steady_rates(drive(plant(), 0.3, 0.0, 3.0), 0.002)
+    v0, _ = held_rates(plant(), 0.3, 0.0, 3.0)
     big = plant("plant.mismatch.wheel_radius_left_scale=1.1", "plant.mismatch.wheel_radius_right_scale=1.1")
-    v1, _ = steady_rates(drive(big, 0.3, 0.0, 3.0), 0.002)
+    v1, _ = held_rates(big, 0.3, 0.0, 3.0)
     assert v1 / v0 == pytest.approx(1.1, rel=0.02)
 
 
 def test_a_larger_right_wheel_curves_left_at_the_kinematic_rate():
-    _, w = steady_rates(drive(plant("plant.mismatch.wheel_radius_right_scale=1.05"), 0.3, 0.0, 4.0), 0.002)
+    _, w = held_rates(plant("plant.mismatch.wheel_radius_right_scale=1.05"), 0.3, 0.0, 4.0)
     spin = 0.3 / NOMINAL.wheel_radius  # both wheels commanded at this speed [rad/s]
     expected = NOMINAL.wheel_radius * spin * 0.05 / NOMINAL.track_width  # (r_R - r_L) spin / b
     assert w > 0
@@ -111,8 +116,9 @@ def test_low_wheel_friction_slips():
 def test_floor_slope_makes_the_velocity_loop_creep_downhill():
     """Holding against the slope needs m g sin(a) r / 2 per wheel; a P loop gives it with a speed
     error tau / kv, so the robot creeps at m g sin(a) r^2 / (2 kv). Too little torque: it rolls away."""
-    held = drive(plant("plant.mismatch.floor_slope=10.0"), 0.0, 0.0, 1.0)
-    creep = (held[-1, 0] - held[-251, 0]) / 0.5
+    p = plant("plant.mismatch.floor_slope=10.0")
+    held = drive(p, 0.0, 0.0, 1.0)
+    creep = (held[-1, 0] - held[-1 - round(0.5 / p.timestep), 0]) / 0.5  # over the last 0.5 s
     mass = NOMINAL.chassis_mass + 2 * NOMINAL.wheel_mass
     expected = mass * 9.81 * np.sin(np.radians(10.0)) * NOMINAL.wheel_radius**2 / (2 * NOMINAL.kv)
     assert creep == pytest.approx(expected, rel=0.05)
@@ -123,18 +129,20 @@ def test_floor_slope_makes_the_velocity_loop_creep_downhill():
 def test_measurement_delay_returns_the_old_pose():
     p = plant("plant.mismatch.measurement_delay=0.05")
     poses = drive(p, 0.5, 0.0, 0.5)
-    np.testing.assert_allclose(p.measure(), poses[-1 - 25])
+    np.testing.assert_allclose(p.measure(), poses[-1 - round(0.05 / p.timestep)])
 
 
 def test_actuation_delay_uses_mujocos_actuator_delay():
     p = plant("plant.mismatch.actuation_delay=0.04")
     assert p.model.actuator_delay[0] == pytest.approx(0.04)
     p.apply(np.array([0.3, 0.0]))
+    delay = round(0.04 / p.timestep)  # steps
     speeds = []
-    for _ in range(40):
+    for _ in range(2 * delay):
         p.advance(1)
         speeds.append(p.data.qvel[6])
-    assert max(abs(s) for s in speeds[:18]) < 0.05 and speeds[-1] > 1.0
+    # Still for the first 90% of the delay, turning once it has passed.
+    assert max(abs(s) for s in speeds[: delay - delay // 10]) < 0.05 and speeds[-1] > 1.0
 
 
 def test_push_displaces_the_robot_and_an_absurd_one_ends_the_run_as_failed():
@@ -263,7 +271,7 @@ def test_step_time_counts_only_the_simulators_stepping():
     drive(p, 0.3, 0.5, 0.2)
     after_rollout = p.step_time
     assert after_rollout > 0.0
-    drive(p, 0.3, 0.5, 0.004)  # two steps: the mj_step loop
+    drive(p, 0.3, 0.5, 2 * p.timestep)  # two steps: the mj_step loop
     assert p.step_time > after_rollout
 
 
@@ -280,7 +288,7 @@ def test_a_fatal_physics_warning_ends_the_run_naming_the_first_in_order(monkeypa
         return out
 
     monkeypatch.setattr(p, "_roll", warned)
-    assert len(drive(p, 0.3, 0.0, 0.2)) == 100  # every step is kept: the state itself is fine
+    assert len(drive(p, 0.3, 0.0, 0.2)) == round(0.2 / p.timestep)  # every step is kept: the state itself is fine
     assert p.failure == "physics warning mjWARN_BADQPOS"
 
 
@@ -336,7 +344,10 @@ def test_a_centre_of_mass_ahead_of_the_axle_tips_the_robot_at_half_a_radian():
 
 def test_an_upward_throw_leaves_the_floor_at_two_centimetres_on_the_ballistic_step():
     """1 m/s upwards from rest: z_k = z_0 + k h v - g h^2 k (k + 1) / 2 (semi-implicit Euler, contacts left at
-    once). The chassis passes LIFT_LIMIT = 2 cm above its resting height (the wheel radius) at step 12."""
+    once). The chassis passes LIFT_LIMIT = 2 cm above its resting height (the wheel radius) on the first step
+    after the continuous parabola does (22.5 ms: step 23 at the 1 ms default, 12 at 2 ms)."""
+    import math
+
     from nlmpc_mj.plants.mujoco_plant import LIFT_LIMIT
 
     assert LIFT_LIMIT == 0.02
@@ -346,7 +357,8 @@ def test_an_upward_throw_leaves_the_floor_at_two_centimetres_on_the_ballistic_st
     k = np.arange(1, 40)
     ballistic = z0 + k * h * 1.0 - g * h**2 * k * (k + 1) / 2
     expected = int(np.argmax(ballistic - NOMINAL.wheel_radius > LIFT_LIMIT)) + 1  # poses kept, the lifted one included
-    assert expected == 12
+    rise = LIFT_LIMIT + NOMINAL.wheel_radius - z0  # [m], solved for t in 1.0 t - g t^2 / 2 = rise
+    assert expected == math.ceil((1.0 - math.sqrt(1.0 - 2.0 * g * rise)) / g / h)
     p.data.qvel[2] = 1.0
     poses = p.advance(200)
     assert p.failure == "left the floor" and len(poses) == expected
@@ -386,7 +398,7 @@ def test_a_bad_joint_position_is_a_badqpos_failure_and_the_state_is_not_reset():
         poses = drive(p, 0.0, 0.0, 0.04)
         assert p.failure == "physics warning mjWARN_BADQPOS"
         assert p.metrics()["physics_warnings"] == {"mjWARN_BADQPOS": 1}
-        assert len(poses) == 20  # the state itself stays finite and on the floor: every step is kept
+        assert len(poses) == round(0.04 / p.timestep)  # the state stays finite and on the floor: every step kept
         if disabled:
             np.testing.assert_allclose(poses[-1], [1.0, 2.0, 0.5], atol=1e-4)
         else:
@@ -408,6 +420,8 @@ def test_a_blow_up_ends_the_run_at_its_first_step(inject, warnings):
     p = plant(initial=(1.0, 2.0, 0.5))
     drive(p, 0.0, 0.0, 0.1)
     inject(p.data)
-    poses = drive(p, 0.0, 0.0, 0.002)  # one step, by mj_step (applied forces are not a rollout input)
+    # One step, by mj_step (applied forces are not a rollout input). MuJoCo counts warnings per call: a second
+    # step in the same call would add the BADQVEL of the velocity the BADQACC step left.
+    poses = drive(p, 0.0, 0.0, p.timestep)
     assert p.failure == "physics warning mjWARN_BADQACC" and len(poses) == 1
     assert set(p.metrics()["physics_warnings"]) == warnings
