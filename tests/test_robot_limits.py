@@ -1,7 +1,7 @@
 """The robot's derived limits (robot.limits) against what the MJCF robot does, open loop and closed loop.
 
 Open-loop runs drive the MuJoCo plant (plants.make_plant) with held (u, w) commands and read the
-achieved velocities, actuator forces and wheel slip from MuJoCo after every 2 ms step.
+achieved velocities, actuator forces and wheel slip from MuJoCo after every physics step (plant.timestep).
 """
 
 from dataclasses import dataclass
@@ -140,10 +140,14 @@ def test_turn_rate_steps_are_followed_and_skids_end_within_the_sample(u):
 def test_a_turn_reversal_of_the_papers_size_skids_for_most_of_the_sample():
     """w from 3 to -3 rad/s (a step the paper's bounds allow): saturated for more than 1.5 times the yaw
     share of the ramp time, and still skidding in the third quarter of the sample, by when a step of dw_max
-    has stopped skidding."""
+    has stopped skidding (its slip there is at most 0.002 m/s, measured).
+
+    The third quarter's largest slip falls with the step, 0.17, 0.095 and 0.067 m/s at 2, 1 and 0.5 ms (the
+    coarser step overstates the skid), so the bound is twice the grip's creep, not a figure of one step.
+    """
     _, reversal = drive([(0.3, 3.0), (0.3, -3.0)], start=(0.3, 0.0))
     assert reversal.saturated() > 1.5 * LIMITS.shares[1] * LIMITS.sample_share(DT)
-    assert reversal.late_slip(quarter=3) > 0.1
+    assert reversal.late_slip(quarter=3) > 2 * CREEP
 
 
 def _turn(u: float, w: float) -> float:
