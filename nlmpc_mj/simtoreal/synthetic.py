@@ -14,6 +14,7 @@ from typing import Literal
 import numpy as np
 
 from nlmpc_mj import robot
+from nlmpc_mj.config.resolve import DEFAULT_TIMESTEP
 from nlmpc_mj.config.schema import MismatchConfig
 from nlmpc_mj.logs.log import RobotLog
 from nlmpc_mj.robot import RobotDescription
@@ -52,7 +53,8 @@ class Synthetic:
         encoders: Whether the log has wheel angles.
         encoder_noise: Standard deviation of each measured wheel angle's noise [rad].
         seed: Seeds the teleop sequence and the noise.
-        timestep: Physics step [s].
+        timestep: Physics step [s]; the plant's default (``plant.timestep``), so that a log made with the
+            defaults replays on the default plant exactly.
     """
 
     robot: str = robot.DEFAULT_ROBOT
@@ -64,7 +66,7 @@ class Synthetic:
     encoders: bool = True
     encoder_noise: float = 0.001
     seed: int = 0
-    timestep: float = 0.002
+    timestep: float = DEFAULT_TIMESTEP
 
 
 def command_limits(nominal: RobotDescription) -> tuple[float, float]:

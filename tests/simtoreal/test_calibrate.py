@@ -13,6 +13,7 @@ import pytest
 
 from nlmpc_mj import load_config, robot
 from nlmpc_mj.cli import main
+from nlmpc_mj.config.resolve import DEFAULT_TIMESTEP
 from nlmpc_mj.config.schema import MismatchConfig
 from nlmpc_mj.logs.write import write_bag, write_csv
 from nlmpc_mj.simtoreal import fit, outputs
@@ -47,7 +48,7 @@ def test_intervals_are_linear_regressions():
 def fitted():
     log = generate(Synthetic(robot=ROBOT, mismatch=TRUE, duration=30.0, seed=1))
     keys = ("wheel_radius_left_scale", "wheel_radius_right_scale", "track_width_scale", "actuator_kv_scale")
-    problem = Problem(ROBOT, MismatchConfig(), 0.002, log, 4.0, keys)
+    problem = Problem(ROBOT, MismatchConfig(), DEFAULT_TIMESTEP, log, 4.0, keys)
     return fit.calibrate(problem)
 
 
@@ -91,8 +92,8 @@ def test_the_calibrated_mjcf_drives_as_the_robot_with_the_mismatch(tmp_path, fit
     # as wheel commands: the calibrated robot's firmware would map (u, w) through its own, calibrated, geometry
     left, right = wheel_targets(log, robot.describe(ROBOT)).T
     log = dataclasses.replace(log, u_cmd=None, w_cmd=None, left_cmd=left, right_cmd=right)
-    with_file = replay(log, cfg.plant.robot, cfg.plant.mismatch, 0.002)
-    with_mismatch = replay(log, ROBOT, fitted.mismatch, 0.002)
+    with_file = replay(log, cfg.plant.robot, cfg.plant.mismatch, DEFAULT_TIMESTEP)
+    with_mismatch = replay(log, ROBOT, fitted.mismatch, DEFAULT_TIMESTEP)
     # the same robot but for its castor's seat (lowered in the file, reached by pitching in the plant)
     assert np.abs(with_file.motion.pose - with_mismatch.motion.pose)[:, :2].max() < 2e-3
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from nlmpc_mj import unicycle
+from nlmpc_mj.config.resolve import DEFAULT_TIMESTEP
 from nlmpc_mj.config.schema import MismatchConfig
 from nlmpc_mj.logs.log import RobotLog
 from nlmpc_mj.simtoreal.openloop import compile_robot, drive, velocity_time_constant
@@ -22,7 +23,7 @@ def test_an_arc_follows_the_unicycle_of_the_true_geometry():
     # The firmware maps (u, w) to wheel speeds with the nominal geometry; the wheels roll on the true ones:
     # u' = u s_r, w' = w s_r / s_b with both radii scaled by s_r and the track by s_b.
     s_r, s_b = 1.03, 1.05
-    bot = compile_robot("diffdrive", MismatchConfig(1.03, 1.03, track_width_scale=s_b), 0.002)
+    bot = compile_robot("diffdrive", MismatchConfig(1.03, 1.03, track_width_scale=s_b), DEFAULT_TIMESTEP)
     u, w = 0.2, 0.6
     log = _constant(u, w, 5.0)
     motion = drive(bot, log, np.zeros(3), (u * s_r, w * s_r / s_b))
@@ -36,7 +37,7 @@ def test_an_arc_follows_the_unicycle_of_the_true_geometry():
 
 
 def test_a_turned_and_moved_start_gives_the_turned_and_moved_motion():
-    bot = compile_robot("turtlebot3_burger", MismatchConfig(), 0.002)
+    bot = compile_robot("turtlebot3_burger", MismatchConfig(), DEFAULT_TIMESTEP)
     log = _constant(0.1, 0.5, 3.0)
     base = drive(bot, log, np.zeros(3), (0.1, 0.5)).pose
     x0, y0, th0 = 1.5, -0.7, 2.0
@@ -49,7 +50,7 @@ def test_a_turned_and_moved_start_gives_the_turned_and_moved_motion():
 
 def test_the_slow_loop_time_constant_is_the_effective_inertia_over_kv():
     scale = 0.1
-    bot = compile_robot("diffdrive", MismatchConfig(actuator_kv_scale=scale), 0.002)
+    bot = compile_robot("diffdrive", MismatchConfig(actuator_kv_scale=scale), DEFAULT_TIMESTEP)
     d = bot.nominal
     mass = d.chassis_mass + 2 * d.wheel_mass
     # Each wheel carries half the robot's mass at its rim besides its own spin inertia; the joint damping adds
@@ -65,7 +66,7 @@ def test_the_robot_is_compiled_with_the_plants_integrator():
     from nlmpc_mj.config.schema import MismatchConfig
     from nlmpc_mj.simtoreal.openloop import compile_robot
 
-    default = compile_robot("diffdrive", MismatchConfig(), 0.002).model
-    rk4 = compile_robot("diffdrive", MismatchConfig(), 0.002, "RK4").model
+    default = compile_robot("diffdrive", MismatchConfig(), DEFAULT_TIMESTEP).model
+    rk4 = compile_robot("diffdrive", MismatchConfig(), DEFAULT_TIMESTEP, "RK4").model
     assert default.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # the robot file's own
     assert rk4.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4

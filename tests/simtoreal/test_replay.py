@@ -10,6 +10,7 @@ import pytest
 import rerun.chunk
 
 from nlmpc_mj.cli import main
+from nlmpc_mj.config.resolve import DEFAULT_TIMESTEP
 from nlmpc_mj.config.schema import MismatchConfig
 from nlmpc_mj.logs.log import RobotLog
 from nlmpc_mj.logs.write import write_bag, write_csv, write_mcap
@@ -54,7 +55,7 @@ def test_a_wider_track_lags_the_heading_of_a_circle_by_the_analytic_amount():
     # A circle logged by the nominal robot, replayed on one whose track is 5% wider: the same wheel speeds turn it
     # at w / 1.05, so after a window of T seconds at turn rate w the heading lags by w T (1 - 1 / 1.05).
     log = generate(noiseless(Synthetic(robot="turtlebot3_burger", drive="circle", duration=12.0)))
-    result = replay(log, "turtlebot3_burger", MismatchConfig(track_width_scale=1.05), 0.002)
+    result = replay(log, "turtlebot3_burger", MismatchConfig(track_width_scale=1.05), DEFAULT_TIMESTEP)
     assert log.w_cmd is not None
     w = float(log.w_cmd[-1])
     five = result.gaps[1]
