@@ -22,6 +22,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from nlmpc_mj.config.resolve import DEFAULT_TIMESTEP
 from nlmpc_mj.config.schema import MismatchConfig
 from nlmpc_mj.simtoreal.fit import calibrate, workers
 from nlmpc_mj.simtoreal.openloop import compile_robot, velocity_time_constant
@@ -38,7 +39,8 @@ GEOMETRY: dict[str, Any] = {
 }
 LOOPS = {"fast (nominal kv)": 1.0, "slow (kv x 0.05)": 0.05}
 WINDOW = 4.0
-TIMESTEP = 0.002
+TIMESTEP = DEFAULT_TIMESTEP
+"""The physics step [s] of the logs and of the fit: the plant's default, as nlmpc-mj calibrate uses it."""
 
 
 def case(kv_scale: float, encoders: bool, count: int) -> dict[str, object]:
@@ -104,7 +106,13 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--json", type=Path, help="write the figures here")
     args = parser.parse_args()
-    out: dict[str, object] = {"robot": ROBOT, "workers": args.workers, "window": WINDOW, "cases": {}}
+    out: dict[str, object] = {
+        "robot": ROBOT,
+        "timestep": TIMESTEP,
+        "workers": args.workers,
+        "window": WINDOW,
+        "cases": {},
+    }
     cases: dict[str, object] = {}
     for loop, kv in LOOPS.items():
         for encoders in (True, False):
