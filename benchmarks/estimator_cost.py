@@ -1,14 +1,16 @@
 """Per-sample cost of the estimators: the EKF and the MHE (predict + correct) on a fig. 7-like stream.
 
-Run: python benchmarks/estimator_cost.py [--repeats N] [--json FILE] [--note TEXT] [--solvers]
+Run: python benchmarks/estimator_cost.py [--repeats N] [--json FILE] [--note TEXT] [--solvers] [--timestep H]
 
-The stream: the commands of fig. 7 in MuJoCo (10 s, dt 0.2 s; one closed-loop run), each held for 100 plant
-steps of 2 ms; the wheel increments those commands give (drive.wheel_increments, the nominal geometry),
-the true pose by odometry.integrate on a robot with a 10% larger right wheel, the encoders read with 0.1
-rad/s of noise and summed into two arcs per sample (10 and 90 steps, as the observer splits a sample when a
-command starts to apply and when the wheels have caught up), and the pose measured with the noise of the
-issue's case, [0.005, 0.005, 0.01]. Each estimator's default settings with horizon 10, estimating the pose
-alone or with the three scales.
+The stream: the commands of fig. 7 in MuJoCo (10 s, dt 0.2 s; one closed-loop run), each held for dt / h plant
+steps of the plant's default step h (DEFAULT_TIMESTEP: 200 steps of 1 ms); the wheel increments those commands
+give (drive.wheel_increments, the nominal geometry), the true pose by odometry.integrate on a robot with a 10%
+larger right wheel, the encoders read with 0.1 rad/s of noise and summed into two arcs per sample (the
+observer's SETTLE_TIME, 20 ms, and the rest: 20 and 180 steps, as the observer splits a sample when a command
+starts to apply and when the wheels have caught up), and the pose measured with the noise of the issue's case,
+[0.005, 0.005, 0.01]. Each estimator's default settings with horizon 10, estimating the pose
+alone or with the three scales. --timestep H holds the same commands for dt / H steps of H (the arcs' sums, so
+the estimators' work per sample, do not depend on it).
 
 Each repeat runs a fresh EKF and a fresh MHE side by side on the stream, sample by sample (which one goes
 first alternates), and times each one's predict + correct. Printed, per case: the median and 95th percentile
@@ -37,10 +39,12 @@ from pathlib import Path
 import numpy as np
 
 from nlmpc_mj import load_config, robot, run_experiment
+from nlmpc_mj.config.resolve import DEFAULT_TIMESTEP
 from nlmpc_mj.config.schema import ESTIMATED_PARAMETERS, MheConfig
 from nlmpc_mj.drive import wheel_increments
 from nlmpc_mj.estimation.ekf import Ekf
 from nlmpc_mj.estimation.mhe import Mhe
+from nlmpc_mj.estimation.observer import SETTLE_TIME
 from nlmpc_mj.estimation.odometry import integrate, pieces
 from nlmpc_mj.provenance import provenance
 
@@ -49,9 +53,9 @@ TRACK_WIDTH = robot.describe().track_width
 """The default robot's nominal wheel radius and track width [m]."""
 
 FIG07 = Path(__file__).resolve().parent.parent / "experiments" / "mujoco" / "fig07_exponential.toml"
-TIMESTEP = 0.002
-SETTLE = 10
-"""Plant steps after a command starts at which the sample's second arc starts (the observer's SETTLE_TIME)."""
+TIMESTEP = DEFAULT_TIMESTEP
+"""The plant step [s] of the stream (--timestep's default): the MuJoCo plant's default, at which fig. 7's commands
+are computed."""
 TRUTH = np.array([1.0, 1.1, 1.0])
 ENCODER_STD = 0.1
 SENSOR_STD = np.array([0.005, 0.005, 0.01])
@@ -59,31 +63,33 @@ CASES = {"pose": (), "pose + 3 scales": ESTIMATED_PARAMETERS}
 TARGETS_MS = {"ekf": 0.05, "mhe": 1.0}
 
 
-def stream(seed: int = 0) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
-    """The first pose and, per sample, (arcs' wheel sums (2, 2), their steps (2,), measured pose)."""
+def stream(h: float = TIMESTEP, seed: int = 0) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+    """The first pose and, per sample, (arcs' wheel sums (2, 2), their steps (2,), measured pose), at plant step
+    ``h`` [s]; the second arc starts the observer's SETTLE_TIME after the command."""
     cfg = load_config(FIG07)
     result = run_experiment(cfg)
     commands = np.array(result.control.command)
-    per_sample = round(cfg.controller.dt / TIMESTEP)
+    per_sample = round(cfg.controller.dt / h)
+    settle = max(1, round(SETTLE_TIME / h))  # as the observer splits a sample
     rng = np.random.default_rng(seed)
     pose = np.array(cfg.initial_state, dtype=float)
     first = pose + rng.normal(0.0, 1.0, 3) * SENSOR_STD
     samples = []
     for command in commands:
-        inc = wheel_increments(np.repeat(command[None], per_sample, axis=0), WHEEL_RADIUS, TRACK_WIDTH, TIMESTEP)
-        pose = integrate(pose, pieces(inc, [SETTLE]), TRUTH, WHEEL_RADIUS, TRACK_WIDTH).pose
-        read = inc + rng.normal(0.0, ENCODER_STD * TIMESTEP, inc.shape)
+        inc = wheel_increments(np.repeat(command[None], per_sample, axis=0), WHEEL_RADIUS, TRACK_WIDTH, h)
+        pose = integrate(pose, pieces(inc, [settle]), TRUTH, WHEEL_RADIUS, TRACK_WIDTH).pose
+        read = inc + rng.normal(0.0, ENCODER_STD * h, inc.shape)
         measured = pose + rng.normal(0.0, 1.0, 3) * SENSOR_STD
-        samples.append((pieces(read, [SETTLE]), np.array([SETTLE, per_sample - SETTLE]), measured))
+        samples.append((pieces(read, [settle]), np.array([settle, per_sample - settle]), measured))
     return first, samples
 
 
-def run_pair(cfg: MheConfig, first: np.ndarray, samples: list, timed: bool = True) -> dict:
+def run_pair(cfg: MheConfig, h: float, first: np.ndarray, samples: list) -> dict:
     """A fresh EKF and MHE on the stream, side by side: each sample's time [ms] per filter, and the MHE's
     failures and iterations."""
     filters = {
-        "ekf": Ekf(cfg, WHEEL_RADIUS, TRACK_WIDTH, TIMESTEP, first),
-        "mhe": Mhe(cfg, WHEEL_RADIUS, TRACK_WIDTH, TIMESTEP, first),
+        "ekf": Ekf(cfg, WHEEL_RADIUS, TRACK_WIDTH, h, first),
+        "mhe": Mhe(cfg, WHEEL_RADIUS, TRACK_WIDTH, h, first),
     }
     times: dict[str, list[float]] = {"ekf": [], "mhe": []}
     iterations = []
@@ -101,10 +107,10 @@ def run_pair(cfg: MheConfig, first: np.ndarray, samples: list, timed: bool = Tru
     return {"times": times, "failures": mhe.failures, "iterations": iterations, "scales": mhe.scales.tolist()}
 
 
-def run_ekf_alone(cfg: MheConfig, first: np.ndarray, samples: list) -> list[float]:
+def run_ekf_alone(cfg: MheConfig, h: float, first: np.ndarray, samples: list) -> list[float]:
     """Each sample's time [ms] of an EKF run on its own (nothing between its samples to evict its data from the
     caches, as the MHE's solve does in run_pair)."""
-    ekf = Ekf(cfg, WHEEL_RADIUS, TRACK_WIDTH, TIMESTEP, first)
+    ekf = Ekf(cfg, WHEEL_RADIUS, TRACK_WIDTH, h, first)
     times = []
     for sums, steps, measured in samples:
         start = time.perf_counter()
@@ -117,7 +123,7 @@ def run_ekf_alone(cfg: MheConfig, first: np.ndarray, samples: list) -> list[floa
 SOLVERS = {"qrqp, compiled": ("qrqp", True), "daqp, compiled": ("daqp", True), "qrqp, interpreted": ("qrqp", False)}
 
 
-def compare_solvers(first: np.ndarray, samples: list, repeats: int) -> dict:
+def compare_solvers(h: float, first: np.ndarray, samples: list, repeats: int) -> dict:
     """Per horizon, each solver setting's median per-sample time [ms] and its final estimate's largest
     difference from the default's, one MHE per setting side by side (after one untimed repeat)."""
     out = {}
@@ -127,7 +133,7 @@ def compare_solvers(first: np.ndarray, samples: list, repeats: int) -> dict:
         gaps = dict.fromkeys(SOLVERS, 0.0)
         for repeat in range(repeats + 1):
             filters = {
-                name: Mhe(cfg, WHEEL_RADIUS, TRACK_WIDTH, TIMESTEP, first, qp_solver=qp, jit=jit)
+                name: Mhe(cfg, WHEEL_RADIUS, TRACK_WIDTH, h, first, qp_solver=qp, jit=jit)
                 for name, (qp, jit) in SOLVERS.items()
             }
             names = list(SOLVERS)
@@ -156,19 +162,22 @@ def main() -> None:
     parser.add_argument("--json", type=Path, default=None, help="write the figures to this JSON file")
     parser.add_argument("--note", default="", help="a note stored in the JSON (e.g. which code was measured)")
     parser.add_argument("--solvers", action="store_true", help="also compare the MHE's QP solvers and jit")
+    parser.add_argument(
+        "--timestep", type=float, default=TIMESTEP, help=f"the stream's plant step [s] (default {TIMESTEP})"
+    )
     args = parser.parse_args()
-    first, samples = stream()
+    first, samples = stream(args.timestep)
     load_before = os.getloadavg()
     results = {}
     print(f"{len(samples)} samples of 0.2 s, {args.repeats} repeats; per-sample predict + correct [ms]")
     for case, estimate in CASES.items():
         cfg = MheConfig(horizon=10, encoder_std=ENCODER_STD, estimate=tuple(estimate))
-        run_pair(cfg, first, samples)  # untimed: builds (or compiles) the MHE's solver
-        runs = [run_pair(cfg, first, samples) for _ in range(args.repeats)]
+        run_pair(cfg, args.timestep, first, samples)  # untimed: builds (or compiles) the MHE's solver
+        runs = [run_pair(cfg, args.timestep, first, samples) for _ in range(args.repeats)]
         ekf = np.concatenate([r["times"]["ekf"] for r in runs])
         mhe = np.concatenate([r["times"]["mhe"] for r in runs])
         ratio = float(np.median(mhe / ekf))
-        alone = np.concatenate([run_ekf_alone(cfg, first, samples) for _ in range(args.repeats)])
+        alone = np.concatenate([run_ekf_alone(cfg, args.timestep, first, samples) for _ in range(args.repeats)])
         iterations = np.concatenate([r["iterations"] for r in runs])
         out = {
             "estimate": list(estimate),
@@ -193,7 +202,7 @@ def main() -> None:
             f"(max {out['mhe_iterations_max']}), failures {out['mhe_failures']}",
             flush=True,
         )
-    solvers = compare_solvers(first, samples, args.repeats) if args.solvers else None
+    solvers = compare_solvers(args.timestep, first, samples, args.repeats) if args.solvers else None
     load_after = os.getloadavg()
     uptime = subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
     print(f"  load average before {load_before[0]:.2f}, after {load_after[0]:.2f} on {os.cpu_count()} CPUs")
@@ -201,7 +210,7 @@ def main() -> None:
     if args.json is not None:
         doc = {
             "benchmark": "estimator_cost",
-            "command": f"python benchmarks/estimator_cost.py --repeats {args.repeats}",
+            "command": f"python benchmarks/estimator_cost.py --repeats {args.repeats} --timestep {args.timestep}",
             "date": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
             "cpus": os.cpu_count(),
             "load_average_before": load_before,
@@ -213,7 +222,7 @@ def main() -> None:
             "stream": {
                 "samples": len(samples),
                 "dt": 0.2,
-                "timestep": TIMESTEP,
+                "timestep": args.timestep,
                 "horizon": 10,
                 "truth": TRUTH.tolist(),
             },
