@@ -3,7 +3,7 @@
 The commands reach the wheels as the plant's do: (u, w) become wheel-speed targets through the robot's
 NOMINAL wheel radius and track width (the robot's firmware believes them, whatever the true wheels are);
 logged wheel-speed commands are the targets directly. One compiled model per parameter set, and one call to
-MuJoCo's rollout for the whole log (the steps run in C): a 60 s log at the 2 ms step is about 0.3 s.
+MuJoCo's rollout for the whole log (the steps run in C): a 60 s log at the 1 ms default step is about 0.5 s.
 """
 
 from __future__ import annotations
