@@ -349,7 +349,7 @@ def readme_robot(folder: Path) -> Path:
 
 def test_the_minimal_robot_of_mjcf_readme_runs_the_default_experiment_without_tipping(tmp_path):
     """The default experiment (fig. 7 in MuJoCo, no "robot" limits: it reverses at full torque first) for 3 s on
-    the page's robot: completed, not tipped, pitch below 0.1 rad (measured 0.04 over the 10 s run; with the
+    the page's robot: completed, not tipped, pitch below 0.1 rad (measured 0.020 over the 10 s run; with the
     former 0.2 N m per wheel it tipped at 0.2 s, pitch 0.51 rad)."""
     from nlmpc_mj.config.experiments import DEFAULT_EXPERIMENT
 
@@ -376,17 +376,17 @@ def test_a_full_reversal_keeps_the_wheels_within_their_speed_limit(name, fractio
     """From rest to +u0 for 0.2 s, then -u0 (u0: a fraction of the wheel-speed limit at the rim): the skidding
     wheels must not overshoot their speed limit, and the robot reaches -u0 within 1 s. A wheel whose full
     torque crosses its saturation band within one physics step (I_spin < kv h) chatters between the torque
-    limits instead: the TurtleBot3 with a 1e-5 kg m^2 armature reached 13 times its limit at 0.6 and 0.7."""
+    limits instead: at 2 ms the TurtleBot3 with a 1e-5 kg m^2 armature reached 13 times its limit at 0.6 and 0.7."""
     from nlmpc_mj.plants import make_plant
 
     desc = robot.describe(name)
     u0 = fraction * desc.speed_limit * desc.wheel_radius
     cfg = load_config("r.toml", text=f'initial_state = [0.0, 0.0, 0.0]\n[plant]\ntype = "mujoco"\nrobot = "{name}"\n')
     plant = make_plant(cfg)
-    plant.advance(250)
+    plant.advance(round(0.5 / plant.timestep))  # settle on the floor
     plant.velocity_log = []
     plant.apply(np.array([u0, 0.0]))
-    plant.advance(100)
+    plant.advance(round(0.2 / plant.timestep))
     plant.apply(np.array([-u0, 0.0]))
     plant.advance(round(1.0 / plant.timestep))
     plant.flush()
@@ -418,7 +418,7 @@ def test_the_turtlebot_experiments_ask_only_for_wheel_speeds_it_has(name):
 
 @pytest.mark.parametrize(("name", "tolerance"), list(zip(TB3_EXPERIMENTS, (0.01, 0.001), strict=True)))
 def test_the_paper_nlmpc_stabilises_and_tracks_on_the_turtlebot(name, tolerance):
-    """Nominal: 3.5 mm from the origin after fig. 7's 20 s, 0.09 mm from the circle after 2.5 laps
+    """Nominal: 3.5 mm from the origin after fig. 7's 20 s, 0.12 mm from the circle after 2.5 laps
     (docs/robots/turtlebot3_burger.md); asserted within 10 mm and 1 mm."""
     r = run_experiment(load_config(name))
     assert r.metrics["status"] == "completed"

@@ -124,7 +124,7 @@ def test_turn_rate_steps_are_followed_and_skids_end_within_the_sample(u):
     Each is followed within the sample, with the wheels saturated no longer than the yaw share of the
     ramp time. The loop's full torque turns the robot at 55 rad/s^2, above the grip-limited 41.7
     rad/s^2 the derivation uses (all of the chassis' side force on one wheel: the split is statically
-    indeterminate, and MuJoCo's went to 15/85). A rate bound cannot lower the peak torque of a
+    indeterminate, and at 2 ms MuJoCo's went to 15/85). A rate bound cannot lower the peak torque of a
     step, so where the split loads one wheel, it skids for part of the ramp: in most steps out of a
     turn and in some into one (which ones depends on the history of the contacts). The test asserts
     that the skid stays below 0.3 m/s and is over before the last quarter of the sample.
@@ -188,8 +188,8 @@ def test_forward_steps_in_a_turn_at_the_lateral_bound_are_followed_and_regrip_wi
 def test_fig07_feasible_is_smooth_in_the_chassis_mass():
     """Integrated errors at chassis mass x1, x1.001 and x1.01 within 20% of one another.
 
-    With the paper's bounds (fig07_exponential) the wheels saturate and the run bifurcates: it fails
-    this (docs/robot_limits.md).
+    With the paper's bounds (fig07_exponential) the wheels saturate and skid, and a run is one realisation of a
+    chaotic loop (docs/robot_limits.md): at 2 ms it failed this (0.223, 0.80, 0.24), at 1 ms it happens to pass.
     """
     errors = []
     for scale in (1.0, 1.001, 1.01):
