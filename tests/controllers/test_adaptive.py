@@ -133,9 +133,9 @@ def test_set_input_map_is_used_from_the_next_solve_and_checked():
 
 @pytest.mark.parametrize("model", ["kinematic", "dynamic"])
 def test_the_true_map_removes_the_tracking_offset_of_a_larger_right_wheel(model):
-    """fig. 11 in MuJoCo with the right wheel x1.1, started on the circle: the nominal model tracks 4.9 mm
-    off (5.6 mm dynamic); with M set to the true map, the mean tracking error after 15 s is below 0.2 mm
-    (measured 0.056 and 0.028 mm, docs/controller.md)."""
+    """fig. 11 in MuJoCo with the right wheel x1.1, started on the circle: the nominal model tracks 4.8 mm
+    off (5.5 mm dynamic); with M set to the true map, the mean tracking error after 15 s is below 0.2 mm
+    (measured 0.12 and 0.092 mm, docs/controller.md)."""
     overrides = [
         "plant.mismatch.wheel_radius_right_scale=1.1",
         "initial_state=[0.0, 0.2, 0.0]",

@@ -218,7 +218,7 @@ def test_non_finite_measurement_applies_the_last_plan_shifted():
 
 
 def test_mujoco_config_stabilises_the_robot():
-    """mppi_fig07_mujoco.toml (seed 0) ends 0.0070 m and 0.048 rad off (docs/mppi.md): the kinematic
+    """mppi_fig07_mujoco.toml (seed 0) ends 0.0103 m and 0.048 rad off (docs/mppi.md): the kinematic
     test's tolerances hold on the MJCF robot too, with no bound violated."""
     result = run_experiment(load_config(PLUGINS / "mppi_fig07_mujoco.toml"))
     m = result.metrics
