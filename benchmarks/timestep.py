@@ -23,15 +23,16 @@ change with it; those experiments are run with controller.dt pinned to the coars
 physics changes. A step that does not divide a controller's dt (the config requires it: 0.1 s is no whole number
 of 8 ms steps) is not run for that experiment, and says so.
 
-The default (:func:`choose_default`): the coarsest implicitfast step whose pass/fail agrees with the reference on at
-least 99% of the draws, whose integrated error is within 1% of the reference's on the nominal runs, and whose
-contact time constant is at least twice the step (MuJoCo does not clamp it). The first two conditions are judged
-on the runs within the robot's limits (a controller bounded by the robot's grip and torque: its
-``controller.lateral_accel_max`` is set), the only runs whose outcome the step can converge: at the paper's bounds
-the robot skids, and a run's verdict and integrated error change with any perturbation (the 1 um control variant),
-0.5 ms against 0.25 ms included (benchmarks/timestep_reference.py). For the controllers beyond the limits the rule
-asks that the pass rate agrees (exact McNemar test on the paired draws, p >= 0.05) instead. The issue's rule
-applied to every run alike (``literal``) is reported beside it: it cannot pick any step but the reference.
+The default (:func:`choose_default`): the coarsest implicitfast step that, with every finer one, has its pass/fail
+agree with the reference on at least 99% of the draws, its integrated error within 1% of the reference's on the
+nominal runs, and a contact time constant of at least twice the step (MuJoCo does not clamp it). The first two
+conditions are judged on the runs within the robot's limits (a controller with ``du_max`` and
+``lateral_accel_max`` set, as ``"robot"`` sets them): at the paper's bounds the robot skids and no step studied
+converges a single run (the 1 um control variant alone changes verdicts and integrated errors, coarser steps
+change them more and not steadily, and 0.5 ms differs from 0.25 ms: benchmarks/timestep_reference.py). For the
+controllers beyond the limits the rule asks instead that the pass rate does not differ detectably (exact McNemar
+test on the paired draws, p >= 0.05). The issue's rule as written, every run judged alike (``literal``), is
+reported beside it.
 """
 
 from __future__ import annotations
@@ -346,23 +347,28 @@ def _median_ms(rows: Any, column: str) -> float | None:
 
 
 def within_limits(cfg: ExperimentConfig | str) -> bool:
-    """Whether a run's controller is bounded by the robot's own limits (its lateral acceleration: the grip)."""
-    return not isinstance(cfg, str) and getattr(cfg.controller, "lateral_accel_max", None) is not None
+    """Whether a run's controller is bounded by the robot's own limits: its per-sample input change (du_max) and its
+    lateral acceleration (lateral_accel_max, the grip) are both set, as ``"robot"`` sets them."""
+    if isinstance(cfg, str):
+        return False
+    ctrl = cfg.controller
+    return getattr(ctrl, "du_max", None) is not None and getattr(ctrl, "lateral_accel_max", None) is not None
 
 
-def _verdicts(report: dict[str, Any], v: Variant, limited: bool | None) -> dict[str, bool]:
-    """The rule's conditions for one variant. ``limited`` None: every run judged per draw and per experiment (the
-    issue's rule as written); True: those within the robot's limits, the rest by their pass rate."""
+def _verdicts(report: dict[str, Any], v: Variant, literal: bool) -> dict[str, bool]:
+    """The rule's conditions for one variant. ``literal``: every draw and every paper experiment judged alike (the
+    issue's rule as written); otherwise per draw and per run only those within the robot's limits, and the other
+    controllers by their pass rate. A condition with nothing in its scope fails."""
     scope = report["within_limits"]
-    agree = True
-    for c, entries in report["montecarlo"].items():
-        e = entries[v.label]
-        if limited is None or scope["montecarlo"][c]:
-            agree &= e["fraction"] is not None and 1.0 - e["fraction"] >= AGREEMENT
-        else:
-            agree &= e["mcnemar_p"] is not None and e["mcnemar_p"] >= RATE_P
+    per_draw = [c for c in report["montecarlo"] if literal or scope["montecarlo"][c]]
+    by_rate = [c for c in report["montecarlo"] if c not in per_draw]
+    entries = {c: report["montecarlo"][c][v.label] for c in report["montecarlo"]}
+    agree = bool(per_draw) and all(
+        entries[c]["fraction"] is not None and 1.0 - entries[c]["fraction"] >= AGREEMENT for c in per_draw
+    )
+    agree &= all(entries[c]["mcnemar_p"] is not None and entries[c]["mcnemar_p"] >= RATE_P for c in by_rate)
     experiments = report["paper"]["experiments"]
-    judged = [n for n in experiments if (scope["experiments"][n] if limited else group_of(n) == "paper")]
+    judged = [n for n in experiments if (group_of(n) == "paper" if literal else scope["experiments"][n])]
     changes = [experiments[n][v.label]["relative_change"]["integrated_error"] for n in judged]
     integrated = bool(judged) and all(c is not None and abs(c) <= INTEGRATED_RTOL for c in changes)
     own = report["contact"][v.label]["solref_timeconst"]
@@ -371,17 +377,23 @@ def _verdicts(report: dict[str, Any], v: Variant, limited: bool | None) -> dict[
 
 
 def choose_default(report: dict[str, Any], variants: Sequence[Variant]) -> dict[str, Any]:
-    """The rule over the implicitfast steps: the coarsest whose pass/fail agrees with the reference on at least
-    :data:`AGREEMENT` of the draws, whose nominal runs' integrated error is within :data:`INTEGRATED_RTOL`, and whose
-    contact time constant is at least :data:`TIMECONST_STEPS` steps; the first two judged on the runs within the
-    robot's limits (the others' pass rate must agree: :data:`RATE_P`). ``literal`` is the rule with every paper
-    experiment and every draw judged alike."""
-    steps = [v for v in variants if v.integrator == "implicitfast" and not v.nudge]
+    """The rule over the implicitfast steps: the coarsest step that, with every finer one, has its pass/fail agree
+    with the reference on at least :data:`AGREEMENT` of the draws, its nominal runs' integrated error within
+    :data:`INTEGRATED_RTOL`, and a contact time constant of at least :data:`TIMECONST_STEPS` steps; the first two
+    judged on the runs within the robot's limits (the other controllers' pass rates must not differ detectably:
+    :data:`RATE_P`). ``literal`` is the issue's rule as written: every paper experiment and every draw judged
+    alike."""
+    steps = sorted((v for v in variants if v.integrator == "implicitfast" and not v.nudge), key=lambda v: v.timestep)
     out: dict[str, Any] = {}
-    for key, limited in (("within_limits", True), ("literal", None)):
-        verdicts = {v.label: _verdicts(report, v, limited) for v in steps}
-        best = max((v for v in steps if all(verdicts[v.label].values())), key=lambda v: v.timestep, default=None)
-        out[key] = {"verdicts": verdicts, "chosen": None if best is None else best.label}
+    for key, literal in (("within_limits", False), ("literal", True)):
+        verdicts = {v.label: _verdicts(report, v, literal) for v in steps}
+        passing = [all(verdicts[v.label].values()) for v in steps]
+        chosen = None
+        for v, ok in zip(steps, passing, strict=True):  # finest first: stop at the first step that fails
+            if not ok:
+                break
+            chosen = v.label
+        out[key] = {"verdicts": verdicts, "chosen": chosen}
     return {**out["within_limits"], "literal": out["literal"]}
 
 
@@ -494,11 +506,14 @@ def table(report: dict[str, Any]) -> str:
                 f"{flips_text:<31} | {fpe_text:<15} | {tc:<26} | {wall_text}"
             )
     rule = report["rule"]
+    if "within_limits" not in report:  # written before the rule was scoped to the robot's limits
+        return "\n".join([*lines, "", f"rule (every run judged alike): chosen {rule['chosen']}"])
     scope = report["within_limits"]
     limited = [n for n, ok in {**scope["experiments"], **scope["montecarlo"]}.items() if ok]
     for title, verdicts in (
         (
-            "rule (the coarsest implicitfast step with pass/fail agreeing on >= 99% of the draws and the nominal "
+            "rule (the coarsest implicitfast step that, with every finer one, has pass/fail agreeing on >= 99% of the "
+            "draws and the nominal "
             "runs' integrated error within 1%, both within the robot's limits: " + ", ".join(limited) + "; "
             "the other controllers' pass rates agreeing, McNemar p >= 0.05; a contact time constant >= 2 x step):",
             rule,

@@ -76,3 +76,70 @@ def test_flips_count_the_draws_whose_verdict_changed_with_wilsons_interval(bench
     half = z * math.sqrt(p * (1 - p) / n + z**2 / (4 * n**2)) / (1 + z**2 / n)
     assert (out["draws"], out["changed"], out["fraction"]) == (n, k, p)
     assert out["ci95"] == pytest.approx([centre - half, centre + half])
+
+
+def _report(bench, changes, feasible_flips=0.0, chaotic=(0.1, 0.5), solref=0.02, feasible_in_scope=True):
+    """A report with steps 0.5 (the reference), 1, 2 and 4 ms: one experiment within the robot's limits whose
+    integrated error changes by ``changes`` [relative] per step, one paper experiment that changes by 50%, a
+    Monte Carlo controller within the limits flipping ``feasible_flips`` of its draws, and one beyond them
+    flipping ``chaotic[0]`` of its draws with McNemar p ``chaotic[1]``."""
+    steps = (0.0005, 0.001, 0.002, 0.004)
+    variants = tuple(bench.Variant(h) for h in steps)
+    labels = [v.label for v in variants]
+    paper = {
+        "mujoco/feasible": {
+            lb: {"relative_change": {"integrated_error": c}} for lb, c in zip(labels, changes, strict=True)
+        },
+        "paper/chaotic": {
+            lb: {"relative_change": {"integrated_error": 0.5 if i else 0.0}} for i, lb in enumerate(labels)
+        },
+    }
+    montecarlo = {
+        "feasible": {lb: {"fraction": feasible_flips if i else 0.0, "mcnemar_p": 1.0} for i, lb in enumerate(labels)},
+        "chaotic": {
+            lb: {"fraction": chaotic[0] if i else 0.0, "mcnemar_p": chaotic[1] if i else 1.0}
+            for i, lb in enumerate(labels)
+        },
+    }
+    report = {
+        "within_limits": {
+            "experiments": {"mujoco/feasible": True, "paper/chaotic": False},
+            "montecarlo": {"feasible": feasible_in_scope, "chaotic": False},
+        },
+        "montecarlo": montecarlo,
+        "paper": {"experiments": paper},
+        "contact": {lb: {"solref_timeconst": solref} for lb in labels},
+    }
+    return report, variants
+
+
+def test_the_rule_picks_the_coarsest_step_whose_finer_steps_all_pass(bench):
+    report, variants = _report(bench, changes=(0.0, 0.005, 0.02, 0.005))  # 4 ms within 1% by chance, 2 ms not
+    rule = bench.choose_default(report, variants)
+    assert rule["chosen"] == "1ms_implicitfast"
+    assert rule["verdicts"]["4ms_implicitfast"] == {
+        "agreement": True,
+        "integrated_error": True,
+        "contact_timeconst": True,
+    }
+
+
+def test_the_literal_rule_judges_every_draw_and_paper_experiment_so_a_chaotic_one_leaves_only_the_reference(bench):
+    report, variants = _report(bench, changes=(0.0, 0.005, 0.005, 0.005))
+    rule = bench.choose_default(report, variants)
+    assert rule["chosen"] == "4ms_implicitfast"
+    assert rule["literal"]["chosen"] == "0.5ms_implicitfast"
+    assert not rule["literal"]["verdicts"]["1ms_implicitfast"]["agreement"]  # 10% of the chaotic draws flip
+
+
+def test_a_pass_rate_beyond_the_limits_that_differs_or_an_empty_scope_fails_agreement(bench):
+    report, variants = _report(bench, changes=(0.0, 0.0, 0.0, 0.0), chaotic=(0.1, 0.01))
+    assert not bench.choose_default(report, variants)["verdicts"]["1ms_implicitfast"]["agreement"]
+    report, variants = _report(bench, changes=(0.0, 0.0, 0.0, 0.0), feasible_in_scope=False)
+    assert bench.choose_default(report, variants)["chosen"] is None  # nothing judged per draw: no step passes
+
+
+def test_a_contact_time_constant_below_two_steps_fails(bench):
+    report, variants = _report(bench, changes=(0.0, 0.0, 0.0, 0.0), solref=0.004)
+    rule = bench.choose_default(report, variants)
+    assert rule["chosen"] == "2ms_implicitfast"  # 4 ms < 2 x 4 ms
