@@ -140,8 +140,9 @@ def yaw_rate_in_place(*overrides) -> float:
     """Steady yaw rate [rad/s] over the last second of 3 s turning in place at a commanded 1 rad/s."""
     p = mujoco_plant(*overrides)
     p.apply(np.array([0.0, 1.0]))
-    poses = p.advance(1500)
-    return (poses[-1, 2] - poses[-500, 2]) / (499 * p.timestep)
+    poses = p.advance(round(3.0 / p.timestep))
+    last = round(1.0 / p.timestep)
+    return (poses[-1, 2] - poses[-last, 2]) / ((last - 1) * p.timestep)
 
 
 @pytest.mark.parametrize("integrator", ["implicitfast", "implicit", "RK4", "Euler"])
@@ -210,7 +211,7 @@ def test_the_centre_of_mass_splits_the_weight_between_wheels_and_castor_by_stati
     dx, dy = offset
     p = mujoco_plant(f"plant.mismatch.com_offset=[{dx}, {dy}]")
     p.apply(np.zeros(2))
-    p.advance(500)
+    p.advance(round(1.0 / p.timestep))  # settle on the floor
     mass = NOMINAL.chassis_mass + 2 * NOMINAL.wheel_mass
     com = np.array([NOMINAL.com_offset + dx, dy]) * NOMINAL.chassis_mass / mass
     b, L = NOMINAL.track_width, NOMINAL.castor_offset

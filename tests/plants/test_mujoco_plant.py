@@ -1,5 +1,7 @@
 """The MuJoCo plant: each mismatch key does what it says, failures end the run, closed loops work."""
 
+import math
+
 import numpy as np
 import pytest
 from paths import MUJOCO
@@ -330,9 +332,10 @@ def test_a_centre_of_mass_ahead_of_the_axle_tips_the_robot_at_half_a_radian():
     forward = "plant.mismatch.com_offset=[0.1, 0.0]"
     p, twin = plant(forward), plant(forward)
     p.apply(np.zeros(2))
-    poses = p.advance(500)  # the rollout path
-    k = first_step_beyond(twin, 500, lambda d: abs(pitch(d)) > TIP_LIMIT)
-    assert p.failure == "tipped" and len(poses) == k + 1 and 20 < k < 200
+    steps = round(1.0 / p.timestep)
+    poses = p.advance(steps)  # the rollout path
+    k = first_step_beyond(twin, steps, lambda d: abs(pitch(d)) > TIP_LIMIT)
+    assert p.failure == "tipped" and len(poses) == k + 1 and 0.04 < k * p.timestep < 0.4
     assert p.metrics()["tipped"] is True and p.metrics()["max_pitch"] > TIP_LIMIT
     again = plant(forward)  # the step before it is within the limit, and nothing lifted
     again.apply(np.zeros(2))
@@ -346,8 +349,6 @@ def test_an_upward_throw_leaves_the_floor_at_two_centimetres_on_the_ballistic_st
     """1 m/s upwards from rest: z_k = z_0 + k h v - g h^2 k (k + 1) / 2 (semi-implicit Euler, contacts left at
     once). The chassis passes LIFT_LIMIT = 2 cm above its resting height (the wheel radius) on the first step
     after the continuous parabola does (22.5 ms: step 23 at the 1 ms default, 12 at 2 ms)."""
-    import math
-
     from nlmpc_mj.plants.mujoco_plant import LIFT_LIMIT
 
     assert LIFT_LIMIT == 0.02
