@@ -748,8 +748,8 @@ def test_a_failing_run_logs_each_failure_as_an_event_and_its_outcome(failing):
     assert [(level, text) for _, level, text in got] == [(level, text) for _, level, text in expected]
     np.testing.assert_allclose([t for t, _, _ in got], [t for t, _, _ in expected], atol=1e-9)
     # The push throws the robot off the floor within its first 0.1 s. When is not converged in the step (it is
-    # the contact's response to an absurd force: 10, 20 and 76.5 ms into the push at 2, 1 and 0.5 ms), so the
-    # series are checked against the steps the plant ran, not against a time.
+    # the contact's response to an absurd force, and moves with the step), so the series are checked against the
+    # steps the plant ran, not against a time.
     h = result.config.plant.timestep
     ran = round(metrics["simulated_time"] / h)
     assert 2.0 < metrics["simulated_time"] <= 2.1 and len(result.times) == ran + 1

@@ -140,10 +140,10 @@ def test_turn_rate_steps_are_followed_and_skids_end_within_the_sample(u):
 def test_a_turn_reversal_of_the_papers_size_skids_for_most_of_the_sample():
     """w from 3 to -3 rad/s (a step the paper's bounds allow): saturated for more than 1.5 times the yaw
     share of the ramp time, and still skidding in the third quarter of the sample, by when a step of dw_max
-    has stopped skidding (its slip there is at most 0.002 m/s, measured).
+    has stopped skidding (its slip there stays within the creep).
 
-    The third quarter's largest slip falls with the step, 0.17, 0.095 and 0.067 m/s at 2, 1 and 0.5 ms (the
-    coarser step overstates the skid), so the bound is twice the grip's creep, not a figure of one step.
+    The third quarter's largest slip falls as the step shrinks (a coarser step overstates the skid), so the bound
+    is twice the grip's creep, not a figure of one step.
     """
     _, reversal = drive([(0.3, 3.0), (0.3, -3.0)], start=(0.3, 0.0))
     assert reversal.saturated() > 1.5 * LIMITS.shares[1] * LIMITS.sample_share(DT)
@@ -189,7 +189,7 @@ def test_fig07_feasible_is_smooth_in_the_chassis_mass():
     """Integrated errors at chassis mass x1, x1.001 and x1.01 within 20% of one another.
 
     With the paper's bounds (fig07_exponential) the wheels saturate and skid, and a run is one realisation of a
-    chaotic loop (docs/robot_limits.md): at 2 ms it failed this (0.223, 0.80, 0.24), at 1 ms it happens to pass.
+    chaotic loop: whether it passes this depends on the step (docs/robot_limits.md).
     """
     errors = []
     for scale in (1.0, 1.001, 1.01):

@@ -56,7 +56,6 @@ def _check_sample_time(cfg: ExperimentConfig, origin: Origin) -> None:
     dt, step = cfg.controller.dt, cfg.plant.timestep
     ratio = dt / step
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
-        # No plant.type side: both plants default to the same step, so changing the type never changes it.
         raise origin.blame(
             {
                 "controller.dt": f"must be a whole multiple of plant.timestep ({step}), got {dt}",
